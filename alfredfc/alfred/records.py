@@ -1,0 +1,87 @@
+"""Typed records of ALFRED trajectories, as the rest of the toolkit sees them.
+
+Box convention, everywhere in alfredfc: ``(x1, y1, x2, y2)`` in pixel coordinates of the 300x300 frame,
+x = column, y = row, with ``x2``/``y2`` exclusive (a mask whose pixels span columns 10..19 has x1=10, x2=20).
+That is torchvision's continuous convention, so areas are ``(x2 - x1) * (y2 - y1)`` and IoU needs no +1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+FRAME_SIZE = 300  # raw_images are 300x300 in every ALFRED download
+
+Box = tuple[float, float, float, float]
+
+
+class EpisodeError(Exception):
+    """An episode that cannot be used: ``reason`` is a stable code for reports, the message says why."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(f"{reason}: {message}")
+        self.reason = reason
+        self.message = message
+
+
+@dataclass(frozen=True)
+class Annotation:
+    repeat_idx: int
+    task_desc: str
+    high_descs: tuple[str, ...]
+    votes: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """One PickupObject/PutObject/OpenObject/... low action and the frames it owns."""
+
+    low_idx: int
+    action: str
+    object_id: str  # the objectId acted on (for PutObject: the placed object)
+    object_type: str  # type of object_id by the objectId rule
+    receptacle_id: str | None  # PutObject only
+    receptacle_type: str | None
+    mask_rle: tuple[tuple[int, int], ...]  # [[start, length], ...] over the flat 300x300 frame
+    bbox: tuple[int, int, int, int]  # as in the JSON (y one row lower than the mask)
+    point: tuple[int, int] | None  # (x=col, y=row)
+    first_image: int  # index into Episode.image_names of the first frame of this action's block
+    last_image: int  # index of the last frame of the block
+
+
+@dataclass(frozen=True)
+class Episode:
+    episode_id: str  # "<split>/<task_dir>/<trial_dir>"
+    alfred_split: str
+    task_dir: str
+    trial_dir: str
+    task_type: str
+    scene: int  # scene_num
+    traj_path: Path
+    object_target: str
+    parent_target: str
+    object_sliced: bool
+    image_names: tuple[str, ...]  # as listed in the JSON ('%09d.png')
+    interactions: tuple[Interaction, ...]  # every interaction low action, in plan order
+    annotations: tuple[Annotation, ...]
+
+    @property
+    def episode_dir(self) -> Path:
+        return self.traj_path.parent
+
+
+@dataclass(frozen=True)
+class PickPlacePair:
+    """The pickup/put pair of an episode and what the dataset takes from it."""
+
+    episode: Episode
+    pickup: Interaction
+    put: Interaction
+    target_image: str  # file name on disk of the before-grasp frame, e.g. '000000047.jpg'
+    destination_image: str  # file name on disk of the after-place frame
+    target_image_index: int  # index into episode.image_names
+    destination_image_index: int
+    target_box: Box  # from the decoded PickupObject mask
+    destination_box: Box  # from the decoded PutObject mask
+    object_type: str
+    receptacle_type: str
