@@ -12,6 +12,19 @@ import sys
 
 # (command name, module under alfredfc.commands, one-line help)
 COMMANDS: list[tuple[str, str, str]] = [
+    ("build", "build", "build the ALFRED-fc dataset from an ALFRED root"),
+    ("demo", "demo", "synthesise a small ALFRED root and build ALFRED-fc from it (the whole pipeline in minutes)"),
+    ("synth", "synth", "write a synthetic ALFRED root (real layout and schema, rendered frames, masks, instructions)"),
+    ("scan", "scan", "count an ALFRED root's episodes, pairs and instructions; compare it with the source manifest"),
+    ("manifest", "manifest", "write the source manifest (pair status and sha256 per trajectory) of an ALFRED root"),
+    ("stats", "stats", "dataset statistics: the paper's table and per-split composition"),
+    ("show", "show", "draw a sample (or a grid of samples) with its boxes and caption as a PNG"),
+    ("split", "split", "regenerate the splits of an output with a new seed, keeping the old split"),
+    ("validate", "validate", "check an output's checksums, schema, labels, balance and splits"),
+    ("train", "train", "train SHeFU, an ablation or the extended-TDU baseline (one or more seeds)"),
+    ("evaluate", "evaluate", "accuracy of a trained run on one split of a dataset"),
+    ("compare", "compare", "print the table of trained models (mean +- std over seeds)"),
+    ("rank", "rank", "rank all target x destination candidate pairs of one scene for an instruction"),
 ]
 
 

@@ -1,0 +1,156 @@
+"""Parse one ALFRED ``traj_data.json`` into an Episode, with a reason code for every way it can be unusable.
+
+Reasons: 'unreadable' (the file cannot be read), 'bad_json' (not JSON or not an object), 'no_plan' (no plan or
+no images: ALFRED's test files), 'missing_key' / 'bad_value' (a field the toolkit reads is absent or of the wrong
+type), 'bad_mask' (an interaction mask that is not a list of runs), 'no_annotations' (no turk annotation).
+Messages name the file and the JSON path of the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from alfredfc.alfred.records import Annotation, Episode, EpisodeError, Interaction
+
+_INSTANCE_SUFFIX = re.compile(r"_\d+$")
+
+
+def object_type(object_id: str) -> str:
+    """Type of an AI2-THOR objectId: 'Apple|x|y|z' -> 'Apple', 'Apple|x|y|z|AppleSliced_1' -> 'AppleSliced'."""
+    parts = object_id.split("|")
+    if len(parts) == 5:
+        return _INSTANCE_SUFFIX.sub("", parts[4])
+    return parts[0]
+
+
+def read_episode(traj_path: Path, alfred_split: str, task_dir: str, trial_dir: str) -> Episode:
+    try:
+        raw = Path(traj_path).read_bytes()
+    except OSError as error:
+        raise EpisodeError("unreadable", f"{traj_path}: {error.strerror or error}") from None
+    return parse_episode(raw, Path(traj_path), alfred_split, task_dir, trial_dir)
+
+
+def parse_episode(raw: bytes, traj_path: Path, alfred_split: str, task_dir: str, trial_dir: str) -> Episode:
+    """The Episode in ``raw`` (the bytes of ``traj_path``, passed in so a caller can also hash them)."""
+    try:
+        data = json.loads(raw)
+    except (ValueError, RecursionError) as error:
+        raise EpisodeError("bad_json", f"{traj_path}: not valid JSON ({error})") from None
+    if not isinstance(data, dict):
+        raise EpisodeError("bad_json", f"{traj_path}: the top level is {type(data).__name__}, not an object")
+    if "plan" not in data or "images" not in data:
+        raise EpisodeError("no_plan", f"{traj_path}: no plan/images (ALFRED's test files have none)")
+    read = _Reader(traj_path)
+    images = read.field(data, "images", list)
+    low_actions = read.field(read.field(data, "plan", dict, "plan"), "low_actions", list, "plan.low_actions")
+    if not images or not low_actions:
+        raise EpisodeError("no_plan", f"{traj_path}: the plan has {len(low_actions)} low actions, {len(images)} images")
+    image_names = tuple(read.field(image, "image_name", str, f"images[{k}]") for k, image in enumerate(images))
+    blocks = _image_blocks([read.field(image, "low_idx", int, f"images[{k}]") for k, image in enumerate(images)], read)
+    pddl = read.field(data, "pddl_params", dict)
+    scene = read.field(data, "scene", dict)
+    return Episode(
+        episode_id=f"{alfred_split}/{task_dir}/{trial_dir}",
+        alfred_split=alfred_split,
+        task_dir=task_dir,
+        trial_dir=trial_dir,
+        task_type=read.field(data, "task_type", str),
+        scene=read.field(scene, "scene_num", int, "scene"),
+        traj_path=traj_path,
+        object_target=read.field(pddl, "object_target", str, "pddl_params"),
+        parent_target=read.field(pddl, "parent_target", str, "pddl_params"),
+        object_sliced=read.field(pddl, "object_sliced", bool, "pddl_params"),
+        image_names=image_names,
+        interactions=tuple(
+            _interaction(index, action, blocks, read)
+            for index, action in enumerate(low_actions)
+            if "objectId" in read.field(action, "api_action", dict, f"plan.low_actions[{index}]")
+        ),
+        annotations=_annotations(data, read),
+    )
+
+
+class _Reader:
+    """Typed field access whose errors name the file and the JSON path."""
+
+    def __init__(self, traj_path: Path):
+        self.traj_path = traj_path
+
+    def field(self, obj, key: str, kind: type, where: str = ""):
+        path = f"{where}.{key}" if where else key
+        if not isinstance(obj, dict):
+            raise EpisodeError("bad_value", f"{self.traj_path}: {where or 'the top level'} is not an object")
+        if key not in obj:
+            raise EpisodeError("missing_key", f"{self.traj_path}: {path} is missing")
+        value = obj[key]
+        # bool is a subclass of int: a JSON true where a number belongs is a bad value, not 1.
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise EpisodeError("bad_value", f"{self.traj_path}: {path} is {value!r:.60}, not {kind.__name__}")
+        return value
+
+    def ints(self, obj, key: str, count: int, where: str) -> tuple[int, ...]:
+        values = self.field(obj, key, list, where)
+        if len(values) != count or not all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+            raise EpisodeError("bad_value", f"{self.traj_path}: {where}.{key} is {values!r:.60}, not {count} integers")
+        return tuple(values)
+
+
+def _image_blocks(low_indices: list[int], read: _Reader) -> dict[int, tuple[int, int]]:
+    """low_idx -> (first, last) image index. Images must be in plan order (low_idx never decreasing), so each low
+    action's frames form one block whose first frame precedes the action."""
+    blocks: dict[int, tuple[int, int]] = {}
+    for image_index, low_idx in enumerate(low_indices):
+        if image_index and low_idx < low_indices[image_index - 1]:
+            raise EpisodeError("bad_value", f"{read.traj_path}: images[{image_index}] is out of plan order (low_idx)")
+        blocks[low_idx] = (blocks.get(low_idx, (image_index,))[0], image_index)
+    return blocks
+
+
+def _interaction(index: int, action: dict, blocks: dict[int, tuple[int, int]], read: _Reader) -> Interaction:
+    where = f"plan.low_actions[{index}]"
+    api = read.field(action, "api_action", dict, where)
+    args = read.field(read.field(action, "discrete_action", dict, where), "args", dict, f"{where}.discrete_action")
+    args_where = f"{where}.discrete_action.args"
+    mask = read.field(args, "mask", list, args_where)
+    if not all(isinstance(run, list) for run in mask):
+        raise EpisodeError("bad_mask", f"{read.traj_path}: {args_where}.mask is not a list of [start, length] runs")
+    if index not in blocks:
+        raise EpisodeError("bad_value", f"{read.traj_path}: low action {index} owns no image")
+    object_id = read.field(api, "objectId", str, f"{where}.api_action")
+    action_name = read.field(api, "action", str, f"{where}.api_action")
+    receptacle_id = None
+    if action_name == "PutObject":
+        receptacle_id = read.field(api, "receptacleObjectId", str, f"{where}.api_action")
+    return Interaction(
+        low_idx=index,
+        action=action_name,
+        object_id=object_id,
+        object_type=object_type(object_id),
+        receptacle_id=receptacle_id,
+        receptacle_type=object_type(receptacle_id) if receptacle_id is not None else None,
+        mask_rle=tuple(tuple(run) for run in mask),
+        bbox=read.ints(args, "bbox", 4, args_where),
+        point=read.ints(args, "point", 2, args_where),
+        first_image=blocks[index][0],
+        last_image=blocks[index][1],
+    )
+
+
+def _annotations(data: dict, read: _Reader) -> tuple[Annotation, ...]:
+    anns = read.field(read.field(data, "turk_annotations", dict), "anns", list, "turk_annotations")
+    if not anns:
+        raise EpisodeError("no_annotations", f"{read.traj_path}: turk_annotations.anns is empty")
+    annotations = []
+    for repeat_idx, ann in enumerate(anns):
+        where = f"turk_annotations.anns[{repeat_idx}]"
+        high_descs = read.field(ann, "high_descs", list, where)
+        votes = read.field(ann, "votes", list, where)
+        if not all(isinstance(text, str) for text in high_descs):
+            raise EpisodeError("bad_value", f"{read.traj_path}: {where}.high_descs holds a non-string")
+        if not all(isinstance(vote, int) and not isinstance(vote, bool) for vote in votes):
+            raise EpisodeError("bad_value", f"{read.traj_path}: {where}.votes holds a non-integer")
+        annotations.append(Annotation(repeat_idx, read.field(ann, "task_desc", str, where), tuple(high_descs), tuple(votes)))
+    return tuple(annotations)

@@ -1,0 +1,181 @@
+"""Walk an ALFRED root: every episode directory of the selected task types, with its pair or why it has none.
+
+Layout: ``<split>/<task_dir>/<trial_dir>/traj_data.json`` for train/valid (task_dir =
+``<task_type>-<Object>-<MovableRecep|None>-<Receptacle>-<scene>``), ``<tests_split>/<trial_dir>/traj_data.json`` for
+the test splits, whose files have no plan: their trials are reported as 'no_plan' whatever task type is asked for
+(the test files do not say their task type). The root is the folder holding the split folders or its parent
+holding ``full_2.1.0/`` and/or ``json_2.1.0/``; per split, full_2.1.0 (which has the frames) wins.
+
+Walk-level reasons, on top of those of trajectory/pairs/frames: 'unreadable' (a directory or file that cannot be
+listed or read, symlink loops included), 'missing_json' (a trial directory without traj_data.json),
+'task_type_mismatch' (the JSON's task_type is not the one in the directory name), 'duplicate_trial' (a trial id
+already seen under another task or split directory; the first in episode-id order is kept).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from alfredfc.alfred.frames import frame_path, frames_dir, load_frame
+from alfredfc.alfred.pairs import find_pair
+from alfredfc.alfred.records import Episode, EpisodeError, PickPlacePair
+from alfredfc.alfred.trajectory import parse_episode
+
+TRAIN_VALID_SPLITS = ("train", "valid_seen", "valid_unseen")
+TEST_SPLITS = ("tests_seen", "tests_unseen")
+ALL_SPLITS = TRAIN_VALID_SPLITS + TEST_SPLITS
+SPLIT_PARENTS = ("full_2.1.0", "json_2.1.0")  # in order of preference
+TRAJ_FILE = "traj_data.json"
+
+
+@dataclass(frozen=True)
+class EpisodeScan:
+    episode_id: str  # '<split>/<task_dir>/<trial_dir>', or '<split>/<trial_dir>' in a test split
+    alfred_split: str
+    traj_path: Path
+    status: str  # 'ok' or a reason code
+    message: str  # why, naming the file; '' when ok
+    pair: PickPlacePair | None
+    frames_present: bool  # both frames of the pair exist on disk
+    episode: Episode | None  # parsed even when the episode is rejected later (e.g. no pair)
+    traj_sha256: str | None  # of traj_data.json's bytes, when it could be read
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    episode_id: str
+    alfred_split: str
+    task_dir: str  # '' in a test split
+    trial_dir: str
+    trial_path: Path
+    listing_error: str  # why the directory could not be listed, '' when it could
+
+
+def find_split_dirs(root: Path) -> dict[str, Path]:
+    """Split name -> folder, for the splits found under ``root`` (or under its full_2.1.0/ or json_2.1.0/)."""
+    root = Path(root)
+    bases = [root / parent for parent in SPLIT_PARENTS] + [root]
+    found = {}
+    for split in ALL_SPLITS:
+        for base in bases:
+            if (base / split).is_dir():
+                found[split] = base / split
+                break
+    if not found:
+        raise FileNotFoundError(
+            f"{root}: no ALFRED split folder ({', '.join(ALL_SPLITS)}) in it or in its {' or '.join(SPLIT_PARENTS)}/"
+        )
+    return found
+
+
+def walk_episodes(
+    root: Path,
+    splits: tuple[str, ...] = TRAIN_VALID_SPLITS,
+    task_types: tuple[str, ...] = ("pick_and_place_simple",),
+    check_frames: bool = True,
+) -> Iterator[EpisodeScan]:
+    """One EpisodeScan per episode directory, sorted by episode id; never raises for a bad episode.
+
+    With ``check_frames`` an episode whose two frames are missing or undecodable is rejected; without it only
+    ``frames_present`` says whether they exist (a json-only root is fine for counts).
+    """
+    unknown = sorted(set(splits) - set(ALL_SPLITS))
+    if unknown:
+        raise ValueError(f"unknown ALFRED split(s) {unknown}; known: {list(ALL_SPLITS)}")
+    split_dirs = find_split_dirs(root)
+    candidates = sorted(
+        (c for split in splits if split in split_dirs for c in _candidates(split, split_dirs[split], task_types)),
+        key=lambda c: c.episode_id,
+    )
+    trial_counts = Counter(c.trial_dir for c in candidates)
+    seen_trials: set[str] = set()
+    for candidate in candidates:
+        if trial_counts[candidate.trial_dir] > 1 and candidate.trial_dir in seen_trials:
+            yield _rejected(candidate, "duplicate_trial", f"{candidate.trial_path}: trial id already seen in this walk")
+            continue
+        seen_trials.add(candidate.trial_dir)
+        yield _scan(candidate, check_frames)
+
+
+def _candidates(split: str, split_dir: Path, task_types: tuple[str, ...]) -> list[_Candidate]:
+    entries, error = _subdirectories(split_dir)
+    if error:
+        return [_Candidate(f"{split}/", split, "", "", split_dir, error)]
+    if split in TEST_SPLITS:
+        return [_Candidate(f"{split}/{t}", split, "", t, split_dir / t, "") for t in entries]
+    found = []
+    for task_dir in entries:
+        if task_dir.split("-")[0] not in task_types:
+            continue
+        trials, error = _subdirectories(split_dir / task_dir)
+        if error:
+            found.append(_Candidate(f"{split}/{task_dir}/", split, task_dir, "", split_dir / task_dir, error))
+        found.extend(
+            _Candidate(f"{split}/{task_dir}/{t}", split, task_dir, t, split_dir / task_dir / t, "") for t in trials
+        )
+    return found
+
+
+def _subdirectories(directory: Path) -> tuple[list[str], str]:
+    """Names of the directories and symlinks in ``directory`` (a symlink that leads nowhere, e.g. a loop, is kept
+    so that it gets reported), or the error that prevented listing it."""
+    try:
+        with os.scandir(directory) as entries:
+            return sorted(entry.name for entry in entries if entry.is_symlink() or entry.is_dir()), ""
+    except OSError as error:
+        return [], f"{directory}: cannot be listed ({error.strerror or error})"
+
+
+def _scan(candidate: _Candidate, check_frames: bool) -> EpisodeScan:
+    if candidate.listing_error:
+        return _rejected(candidate, "unreadable", candidate.listing_error)
+    traj_path = candidate.trial_path / TRAJ_FILE
+    if not candidate.trial_path.is_dir():
+        return _rejected(candidate, "unreadable", f"{candidate.trial_path}: not a directory (broken link or loop?)")
+    try:
+        raw = traj_path.read_bytes()
+    except FileNotFoundError:
+        return _rejected(candidate, "missing_json", f"{traj_path}: no such file")
+    except OSError as error:
+        return _rejected(candidate, "unreadable", f"{traj_path}: {error.strerror or error}")
+    sha256 = hashlib.sha256(raw).hexdigest()
+    episode = None
+    try:
+        episode = parse_episode(raw, traj_path, candidate.alfred_split, candidate.task_dir, candidate.trial_dir)
+        if episode.task_type != candidate.task_dir.split("-")[0]:
+            raise EpisodeError("task_type_mismatch", f"{traj_path}: task_type is {episode.task_type!r}")
+        pair = find_pair(episode, frames_dir(episode))
+    except EpisodeError as error:
+        return _rejected(candidate, error.reason, error.message, episode, sha256)
+    frames_present = all(
+        (frames_dir(episode) / name).is_file() for name in (pair.target_image, pair.destination_image)
+    )
+    status, message = "ok", ""
+    if check_frames:
+        try:
+            for index in (pair.target_image_index, pair.destination_image_index):
+                load_frame(frame_path(episode, index))
+        except EpisodeError as error:
+            status, message = error.reason, error.message
+    return EpisodeScan(
+        candidate.episode_id, candidate.alfred_split, traj_path, status, message, pair, frames_present, episode, sha256
+    )
+
+
+def _rejected(candidate: _Candidate, reason: str, message: str, episode: Episode | None = None, sha256=None):
+    return EpisodeScan(
+        episode_id=candidate.episode_id,
+        alfred_split=candidate.alfred_split,
+        traj_path=candidate.trial_path / TRAJ_FILE,
+        status=reason,
+        message=message,
+        pair=None,
+        frames_present=False,
+        episode=episode,
+        traj_sha256=sha256,
+    )

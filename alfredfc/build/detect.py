@@ -1,0 +1,289 @@
+"""The detect stage: torchvision's Faster R-CNN (ResNet-50 FPN, v1) regions with their ReLU(fc6) features.
+
+One backbone pass per image: transform -> backbone -> RPN -> ROI heads give the detections, then the final boxes
+(in the resized image's coordinates) are pooled from the same FPN maps through ``box_roi_pool`` and the box head's
+fc6 + ReLU, the 1024-d vector the paper feeds to SHeFU. Boxes come back in frame coordinates.
+
+Speed is set by the config, on purpose and recorded by ``describe()``: ``min_size``/``max_size`` (torchvision
+resizes every frame; 800 is its default, 300 is the ALFRED frame's own size), ``rpn_post_nms_top_n`` (proposals
+through the box head, 1000 by default), ``batch_size``. Thread counts are the caller's: this module never calls
+``torch.set_num_threads`` (the CLI does, from its flag); ``describe()`` records the count in effect.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+import torchvision
+from torch.nn import functional as F
+from torchvision.models.detection import fasterrcnn_resnet50_fpn
+from torchvision.models.detection.faster_rcnn import FasterRCNN
+from torchvision.models.detection.transform import resize_boxes
+
+from alfredfc.build.detector_weights import DetectorWeights, DetectorWeightsError, resolve_weights
+
+FEATURE_DIM = 1024  # TwoMLPHead.fc6 output
+GEOMETRY_DIM = 7
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """The recipe's ``[detector]`` section; ``weights``/``classes`` are None (empty in TOML) when not given."""
+
+    weights: Path | None = None
+    classes: Path | None = None
+    random_init: bool = False
+    min_size: int = 800
+    max_size: int = 1333
+    score_threshold: float = 0.05
+    nms_threshold: float = 0.5
+    max_regions: int = 100  # K per image
+    rpn_post_nms_top_n: int = 1000
+    batch_size: int = 4
+    device: str = "cpu"
+    seed: int = 0  # used by random_init only
+
+    def __post_init__(self):
+        positive = ("min_size", "max_size", "max_regions", "rpn_post_nms_top_n", "batch_size")
+        for name in positive:
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"detector {name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.max_size < self.min_size:
+            raise ValueError(f"detector max_size {self.max_size} is below min_size {self.min_size}")
+        for name in ("score_threshold", "nms_threshold"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"detector {name} must lie in [0, 1], got {getattr(self, name)!r}")
+
+    @classmethod
+    def from_recipe(cls, section: Mapping[str, object]) -> DetectorConfig:
+        """Build from a ``[detector]`` table holding exactly this class's fields (paths as strings, "" = none)."""
+        names = {f.name for f in fields(cls)}
+        missing, unknown = sorted(names - set(section)), sorted(set(section) - names)
+        if missing or unknown:
+            raise ValueError(f"[detector] section: missing keys {missing}, unknown keys {unknown}")
+        values = dict(section)
+        for key in ("weights", "classes"):
+            values[key] = Path(values[key]) if values[key] else None
+        return cls(**values)
+
+    def to_recipe(self) -> dict[str, object]:
+        """The inverse of ``from_recipe``: TOML-ready values."""
+        values = asdict(self)
+        for key in ("weights", "classes"):
+            values[key] = str(values[key]) if values[key] is not None else ""
+        return values
+
+
+@dataclass(frozen=True)
+class FrameRegions:
+    """Regions of one frame, in descending score order; boxes are frame pixels (x1, y1, x2, y2), x2/y2 exclusive."""
+
+    boxes: np.ndarray  # float32 [n, 4]
+    scores: np.ndarray  # float32 [n]
+    classes: np.ndarray  # int64 [n]
+    features: np.ndarray  # float32 [n, 1024], ReLU(fc6)
+    geometry: np.ndarray  # float32 [n, 7], see box_geometry
+
+
+def box_geometry(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The paper's 7-d position encoding [x1/W, y1/H, x2/W, y2/H, w/W, h/H, wh/(WH)] per box."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    x1, y1, x2, y2 = boxes.T
+    w, h = x2 - x1, y2 - y1
+    geometry = np.stack([x1 / width, y1 / height, x2 / width, y2 / height, w / width, h / height,
+                         w * h / (width * height)], axis=1)
+    return geometry.astype(np.float32)
+
+
+class RegionDetector:
+    """A loaded detector; build it with ``load_detector``."""
+
+    def __init__(self, model: FasterRCNN, config: DetectorConfig, weights: DetectorWeights, device: torch.device):
+        self.model = model
+        self.config = config
+        self.device = device
+        self.class_names = weights.class_names
+        self._weights = weights
+
+    def detect(self, images: Sequence[np.ndarray]) -> list[FrameRegions]:
+        """Detected regions of each RGB uint8 HxWx3 frame, batched by ``config.batch_size``."""
+        frames = _check_frames(images)
+        results: list[FrameRegions] = []
+        for batch in _same_shape_batches(frames, self.config.batch_size):
+            results.extend(self._detect_batch(batch))
+        return results
+
+    def regions_for_boxes(
+        self,
+        images: Sequence[np.ndarray],
+        boxes_per_image: Sequence[np.ndarray],
+        classes_per_image: Sequence[np.ndarray],
+    ) -> list[FrameRegions]:
+        """Regions at given frame boxes (the oracle detector): score 1.0, features from the same head."""
+        frames = _check_frames(images)
+        if not len(frames) == len(boxes_per_image) == len(classes_per_image):
+            raise ValueError(
+                f"{len(frames)} images, {len(boxes_per_image)} box arrays and {len(classes_per_image)} class arrays"
+            )
+        boxes = [_check_boxes(b, f.shape, i) for i, (b, f) in enumerate(zip(boxes_per_image, frames))]
+        classes = [np.asarray(c, dtype=np.int64).reshape(-1) for c in classes_per_image]
+        for i, (b, c) in enumerate(zip(boxes, classes)):
+            if len(b) != len(c):
+                raise ValueError(f"image {i}: {len(b)} boxes but {len(c)} classes")
+        results: list[FrameRegions] = []
+        start = 0
+        for batch in _same_shape_batches(frames, self.config.batch_size):
+            stop = start + len(batch)
+            with torch.inference_mode():
+                image_list, features = self._backbone(batch)
+                frame_boxes = [torch.from_numpy(b).to(self.device) for b in boxes[start:stop]]
+                resized = [resize_boxes(b, list(f.shape[:2]), list(size))
+                           for b, f, size in zip(frame_boxes, batch, image_list.image_sizes)]
+                pooled = self._pool(features, resized, image_list.image_sizes)
+            for frame, b, c, feats in zip(batch, boxes[start:stop], classes[start:stop], pooled):
+                results.append(_frame_regions(frame, b, np.ones(len(b), np.float32), c, feats.cpu().numpy()))
+            start = stop
+        return results
+
+    def describe(self) -> dict[str, object]:
+        """What the manifest records about the detector."""
+        weights = self._weights
+        return {
+            "model": "torchvision fasterrcnn_resnet50_fpn (v1, TwoMLPHead)",
+            "feature": "relu(fc6)",
+            "torchvision_version": torchvision.__version__,
+            "weights_source": weights.source,
+            "weights_path": str(weights.path) if weights.path is not None else None,
+            "weights_sha256": weights.sha256,
+            "seed": self.config.seed if weights.source == "random-init" else None,
+            "num_classes": len(self.class_names),
+            "batch_norm_eps": weights.batch_norm_eps,
+            "min_size": self.config.min_size,
+            "max_size": self.config.max_size,
+            "score_threshold": self.config.score_threshold,
+            "nms_threshold": self.config.nms_threshold,
+            "max_regions": self.config.max_regions,
+            "rpn_post_nms_top_n": self.config.rpn_post_nms_top_n,
+            "batch_size": self.config.batch_size,
+            "device": str(self.device),
+            "torch_threads": torch.get_num_threads(),
+        }
+
+    def _backbone(self, frames: Sequence[np.ndarray]):
+        tensors = [torch.from_numpy(f).to(self.device).permute(2, 0, 1).float().div_(255.0) for f in frames]
+        image_list, _ = self.model.transform(tensors)
+        return image_list, self.model.backbone(image_list.tensors)
+
+    def _pool(self, features, boxes: list[torch.Tensor], image_sizes) -> tuple[torch.Tensor, ...]:
+        """ReLU(fc6) of each box (resized-image coordinates), from FPN maps already computed."""
+        heads = self.model.roi_heads
+        pooled = heads.box_roi_pool(features, boxes, image_sizes)
+        vectors = F.relu(heads.box_head.fc6(pooled.flatten(start_dim=1)))
+        return vectors.split([len(b) for b in boxes])
+
+    def _detect_batch(self, frames: Sequence[np.ndarray]) -> list[FrameRegions]:
+        with torch.inference_mode():
+            image_list, features = self._backbone(frames)
+            proposals, _ = self.model.rpn(image_list, features)
+            detections, _ = self.model.roi_heads(features, proposals, image_list.image_sizes)
+            resized = [d["boxes"] for d in detections]
+            pooled = self._pool(features, resized, image_list.image_sizes)
+            frame_boxes = [resize_boxes(b, list(size), list(f.shape[:2]))
+                           for b, size, f in zip(resized, image_list.image_sizes, frames)]
+        results = []
+        for frame, boxes, detection, feats in zip(frames, frame_boxes, detections, pooled):
+            scores = detection["scores"].cpu().numpy()
+            order = np.argsort(-scores, kind="stable")[: self.config.max_regions]
+            results.append(_frame_regions(
+                frame,
+                boxes.cpu().numpy()[order],
+                scores[order],
+                detection["labels"].cpu().numpy()[order],
+                feats.cpu().numpy()[order],
+            ))
+        return results
+
+
+def load_detector(config: DetectorConfig) -> RegionDetector:
+    """Build the torchvision model with the config's sizes and thresholds and load its weights (never downloads)."""
+    device = torch.device(config.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
+    weights = resolve_weights(config.weights, config.classes, config.random_init)
+    options = dict(
+        weights=None,
+        weights_backbone=None,
+        num_classes=len(weights.class_names),
+        min_size=config.min_size,
+        max_size=config.max_size,
+        box_score_thresh=config.score_threshold,
+        box_nms_thresh=config.nms_threshold,
+        box_detections_per_img=config.max_regions,
+        rpn_post_nms_top_n_test=config.rpn_post_nms_top_n,
+    )
+    if weights.state_dict is None:
+        with torch.random.fork_rng(devices=[]):  # seeded without touching the caller's generator
+            torch.manual_seed(config.seed)
+            model = fasterrcnn_resnet50_fpn(**options)
+    else:
+        model = fasterrcnn_resnet50_fpn(**options)
+        try:
+            model.load_state_dict(weights.state_dict)
+        except RuntimeError as error:
+            raise DetectorWeightsError(f"{weights.path}: does not fit fasterrcnn_resnet50_fpn: {error}")
+    for module in model.modules():
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.eps = weights.batch_norm_eps
+    model.eval().to(device)
+    return RegionDetector(model, config, weights, device)
+
+
+def _check_frames(images: Sequence[np.ndarray]) -> list[np.ndarray]:
+    frames = [np.ascontiguousarray(image) for image in images]
+    for i, frame in enumerate(frames):
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(f"image {i}: expected an RGB uint8 HxWx3 array, got {frame.dtype} {frame.shape}")
+    return frames
+
+
+def _check_boxes(boxes: np.ndarray, shape: tuple[int, ...], index: int) -> np.ndarray:
+    boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
+    height, width = shape[:2]
+    bad = ~np.isfinite(boxes).all(axis=1) | (boxes[:, 2] <= boxes[:, 0]) | (boxes[:, 3] <= boxes[:, 1])
+    bad |= (boxes[:, 0] < 0) | (boxes[:, 1] < 0) | (boxes[:, 2] > width) | (boxes[:, 3] > height)
+    if bad.any():
+        raise ValueError(f"image {index}: box {boxes[bad][0].tolist()} is empty or outside the {width}x{height} frame")
+    return boxes
+
+
+def _same_shape_batches(frames: list[np.ndarray], batch_size: int) -> Iterator[list[np.ndarray]]:
+    """Consecutive runs of equal-shape frames, at most batch_size long: padding never differs from one-by-one."""
+    batch: list[np.ndarray] = []
+    for frame in frames:
+        if batch and (len(batch) == batch_size or frame.shape != batch[0].shape):
+            yield batch
+            batch = []
+        batch.append(frame)
+    if batch:
+        yield batch
+
+
+def _frame_regions(frame, boxes, scores, classes, features) -> FrameRegions:
+    height, width = frame.shape[:2]
+    boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
+    return FrameRegions(
+        boxes=boxes,
+        scores=np.asarray(scores, dtype=np.float32),
+        classes=np.asarray(classes, dtype=np.int64),
+        features=np.asarray(features, dtype=np.float32).reshape(-1, FEATURE_DIM),
+        geometry=box_geometry(boxes, width, height),
+    )
+
+
+__all__ = [
+    "DetectorConfig", "DetectorWeightsError", "FrameRegions", "RegionDetector", "box_geometry", "load_detector",
+]

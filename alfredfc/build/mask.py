@@ -1,0 +1,227 @@
+"""Remove the placed target object from the after-place frame.
+
+The after-place frame (last frame of the PutObject block) shows the target on the destination; the dataset wants
+the destination alone, so the target's pixels are filled.
+
+Two ways to find them:
+
+- ``replay`` (exact): ALFRED's replay script writes instance masks; the target is the colour whose ``objectID`` in
+  ``scene.color_to_object_type`` is the PutObject's ``objectId``.
+- ``estimated``: the camera does not move within the PutObject block, so comparing its first frame (object still
+  held) with its last (object on the receptacle) shows two changes: the held object leaving the view and the
+  placed object appearing. The PutObject mask, computed on the first frame, covers the receptacle and always
+  excludes the held object's pixels, while the placed object appears over the receptacle; so changed regions that
+  overlap the receptacle mask are the placed object. The held object stays at the same place on screen whichever
+  way the agent looks, so pixels that changed when the object was lifted (first vs last frame of the PickupObject
+  block, another view) and that look the same in the first put frame are the held object's and are left out.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from alfredfc.alfred.frames import frame_path, load_frame
+from alfredfc.alfred.records import EpisodeError, PickPlacePair
+from alfredfc.alfred.rle import decode_rle
+
+FILLS = ("zeros", "mean", "inpaint")
+CHANGE_THRESHOLD = 28  # max channel difference that counts as a change (above JPEG noise of a still view)
+SAME_THRESHOLD = 20  # max channel difference between two views for a pixel to be the held object
+MIN_RECEPTACLE_OVERLAP = 0.25  # share of a changed region that must lie on the receptacle mask
+MIN_REGION_PIXELS = 12  # changed regions smaller than this are noise
+INPAINT_RADIUS = 3
+
+INSTANCE_MASKS_DIR = "instance_masks"  # replay outputs, beside raw_images/
+AUGMENTED_TRAJ = "augmented_traj_data.json"
+
+_COLOR_KEY = re.compile(r"^\(\s*(\d+)\s*,\s*(\d+)\s*,\s*(\d+)\s*\)$")
+
+
+@dataclass(frozen=True, eq=False)
+class MaskInputs:
+    """Frames are HxWx3 uint8 (300x300, any channel order as long as it is the same for all)."""
+
+    after_place: np.ndarray  # last frame of the PutObject block
+    put_block_first: np.ndarray  # first frame of the PutObject block: object held, same view as after_place
+    receptacle_mask: np.ndarray  # bool, the decoded PutObject RLE (computed on put_block_first)
+    pickup_first: np.ndarray | None = None  # first frame of the PickupObject block (the target frame)
+    pickup_held: np.ndarray | None = None  # last frame of the PickupObject block: object held, same view
+    instance_mask: np.ndarray | None = None  # replay instance mask of the after-place frame, as cv2.imread gives it
+    color_to_object_id: dict[tuple[int, int, int], str] | None = None
+    placed_object_id: str | None = None  # the PutObject's objectId
+    source: str = ""  # what these frames are (episode or file), for error messages
+
+
+@dataclass(frozen=True, eq=False)
+class MaskedFrame:
+    image: np.ndarray  # after_place with object_mask filled
+    object_mask: np.ndarray  # bool HxW
+    method: str  # 'replay' | 'estimated'
+    fill: str
+
+
+def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs:
+    """The frames the masking needs, read from the episode folder; replay data when both of its files exist.
+
+    Frames used: the PickupObject block's first and last, the PutObject block's first and last. The replay
+    instance mask is ``instance_masks/<stem of the after-place frame>.png``.
+    """
+    episode = pair.episode
+    after_place_stem = Path(episode.image_names[pair.put.last_image]).stem
+    instance_path = episode.episode_dir / INSTANCE_MASKS_DIR / f"{after_place_stem}.png"
+    augmented_path = episode.episode_dir / AUGMENTED_TRAJ
+    replay = use_replay and instance_path.is_file() and augmented_path.is_file()
+    return MaskInputs(
+        after_place=load_frame(frame_path(episode, pair.put.last_image)),
+        put_block_first=load_frame(frame_path(episode, pair.put.first_image)),
+        receptacle_mask=decode_rle(pair.put.mask_rle),
+        pickup_first=load_frame(frame_path(episode, pair.pickup.first_image)),
+        pickup_held=load_frame(frame_path(episode, pair.pickup.last_image)),
+        instance_mask=read_instance_mask(instance_path) if replay else None,
+        color_to_object_id=read_color_to_object_id(augmented_path) if replay else None,
+        placed_object_id=pair.put.object_id,
+        source=str(episode.episode_dir),
+    )
+
+
+def mask_placed_object(inputs: MaskInputs, fill: str = "zeros") -> MaskedFrame:
+    """The after-place frame with the placed object filled; exact when an instance mask is given.
+
+    EpisodeError 'mask_not_found' when the estimate finds no placed object or the replay colours lack its id.
+    """
+    if fill not in FILLS:
+        raise ValueError(f"fill must be one of {FILLS}, got {fill!r}")
+    _check_frames(inputs)
+    if inputs.instance_mask is not None:
+        object_mask, method = replay_mask(inputs), "replay"
+    else:
+        object_mask, method = estimate_mask(inputs), "estimated"
+    return MaskedFrame(fill_region(inputs.after_place, object_mask, fill), object_mask, method, fill)
+
+
+def replay_mask(inputs: MaskInputs) -> np.ndarray:
+    """Pixels of the instance mask whose colour maps to ``placed_object_id``, resized nearest to the frame size.
+
+    An empty mask is returned as is: the object is then not visible in the after-place frame.
+    """
+    if inputs.color_to_object_id is None or inputs.placed_object_id is None:
+        raise ValueError(f"{inputs.source}: an instance mask needs color_to_object_id and placed_object_id")
+    colors = [color for color, object_id in inputs.color_to_object_id.items() if object_id == inputs.placed_object_id]
+    if not colors:
+        raise EpisodeError("mask_not_found",
+                           f"{inputs.source}: no instance colour has objectID {inputs.placed_object_id}")
+    height, width = inputs.after_place.shape[:2]
+    instance = inputs.instance_mask
+    if instance.ndim != 3 or instance.shape[2] != 3:
+        raise EpisodeError("bad_instance_mask", f"{inputs.source}: instance mask shape {instance.shape} is not HxWx3")
+    if instance.shape[:2] != (height, width):
+        instance = cv2.resize(instance, (width, height), interpolation=cv2.INTER_NEAREST)
+    mask = np.zeros((height, width), dtype=bool)
+    for color in colors:
+        mask |= np.all(instance == np.asarray(color, dtype=instance.dtype), axis=2)
+    return mask
+
+
+def estimate_mask(inputs: MaskInputs) -> np.ndarray:
+    """The placed object's pixels from the PutObject block's frames and the receptacle mask (see module doc)."""
+    changed = _channel_difference(inputs.after_place, inputs.put_block_first) > CHANGE_THRESHOLD
+    changed = _open(changed)
+    if inputs.pickup_first is not None and inputs.pickup_held is not None:
+        lifted = _channel_difference(inputs.pickup_held, inputs.pickup_first) > CHANGE_THRESHOLD
+        same = _channel_difference(inputs.pickup_held, inputs.put_block_first) <= SAME_THRESHOLD
+        held = _open(lifted & same & ~inputs.receptacle_mask)
+        # its outline differs between the views (other backgrounds blend into it): widen it over the outline
+        changed &= ~cv2.dilate(held.astype(np.uint8), _KERNEL).astype(bool)
+    count, components, stats, _ = cv2.connectedComponentsWithStats(changed.astype(np.uint8), connectivity=8)
+    on_receptacle = np.bincount(components[inputs.receptacle_mask], minlength=count)
+    placed = np.zeros_like(changed)
+    for label in range(1, count):
+        size = stats[label, cv2.CC_STAT_AREA]
+        if size >= MIN_REGION_PIXELS and on_receptacle[label] >= MIN_RECEPTACLE_OVERLAP * size:
+            placed |= components == label
+    if not placed.any():
+        raise EpisodeError("mask_not_found",
+                           f"{inputs.source}: no changed region of the put block lies on the receptacle")
+    return _fill_holes(cv2.morphologyEx(placed.astype(np.uint8), cv2.MORPH_CLOSE, _KERNEL).astype(bool))
+
+
+def fill_region(image: np.ndarray, mask: np.ndarray, fill: str = "zeros") -> np.ndarray:
+    """A copy of ``image`` with ``mask`` set to zeros, the mean colour of the rest, or cv2.inpaint (Telea)."""
+    if fill == "inpaint":
+        return cv2.inpaint(image, mask.astype(np.uint8), INPAINT_RADIUS, cv2.INPAINT_TELEA)
+    out = image.copy()
+    if fill == "zeros":
+        out[mask] = 0
+    elif fill == "mean":
+        rest = image[~mask]
+        out[mask] = np.round(rest.mean(axis=0)).astype(image.dtype) if len(rest) else 0
+    else:
+        raise ValueError(f"fill must be one of {FILLS}, got {fill!r}")
+    return out
+
+
+def read_color_to_object_id(augmented_traj_path: Path) -> dict[tuple[int, int, int], str]:
+    """``scene.color_to_object_type`` of an ``augmented_traj_data.json``: ``{(r, g, b): objectID}``."""
+    path = Path(augmented_traj_path)
+    try:
+        data = json.loads(path.read_bytes())
+        table = data["scene"]["color_to_object_type"]
+        items = table.items()
+    except FileNotFoundError:
+        raise EpisodeError("missing_replay", f"{path}: no such file") from None
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
+        raise EpisodeError("bad_replay", f"{path}: no scene.color_to_object_type table ({error!r})") from None
+    colors = {}
+    for key, value in items:
+        match = _COLOR_KEY.match(key)
+        if match is None or not isinstance(value, dict) or "objectID" not in value:
+            raise EpisodeError("bad_replay", f"{path}: color_to_object_type entry {key!r}: {value!r} is not "
+                                             "'(r, g, b)': {'objectID': ...}")
+        colors[tuple(int(c) for c in match.groups())] = str(value["objectID"])
+    return colors
+
+
+def read_instance_mask(path: Path) -> np.ndarray:
+    """An instance mask PNG as cv2.imread gives it (the channel order of the colour keys), HxWx3 uint8."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise EpisodeError("bad_instance_mask", f"{path}: missing or not a decodable image")
+    return image
+
+
+_KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+
+def _check_frames(inputs: MaskInputs) -> None:
+    shape = inputs.after_place.shape
+    frames = {"put_block_first": inputs.put_block_first, "pickup_first": inputs.pickup_first,
+              "pickup_held": inputs.pickup_held}
+    for name, frame in frames.items():
+        if frame is not None and frame.shape != shape:
+            raise ValueError(f"{inputs.source}: {name} has shape {frame.shape}, after_place {shape}")
+    if inputs.receptacle_mask.shape != shape[:2] or inputs.receptacle_mask.dtype != bool:
+        raise ValueError(f"{inputs.source}: receptacle_mask must be bool {shape[:2]}, got "
+                         f"{inputs.receptacle_mask.dtype} {inputs.receptacle_mask.shape}")
+
+
+def _channel_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=2)
+
+
+def _open(mask: np.ndarray) -> np.ndarray:
+    """Drop specks and thin seams (JPEG noise, anti-aliased edges) from a mask."""
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    """Holes inside the placed object: pixels where it happens to match the background behind it."""
+    height, width = mask.shape
+    flood = np.pad(~mask, 1, constant_values=True).astype(np.uint8)
+    cv2.floodFill(flood, np.zeros((height + 4, width + 4), np.uint8), (0, 0), 0)
+    return mask | flood[1:-1, 1:-1].astype(bool)

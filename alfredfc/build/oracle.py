@@ -1,0 +1,89 @@
+"""Replay outputs of an episode (instance masks, ``augmented_traj_data.json``) and the oracle's regions.
+
+The oracle region source takes every object visible in a frame's replay instance mask as a region: the upper bound
+of what a detector could find, and a test aid whose regions are known exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from alfredfc.alfred.records import FRAME_SIZE, EpisodeError, PickPlacePair
+from alfredfc.alfred.rle import mask_box
+from alfredfc.alfred.trajectory import object_type
+from alfredfc.build.mask import read_color_to_object_id, read_instance_mask
+
+INSTANCE_MASKS = "instance_masks"
+AUGMENTED_TRAJ = "augmented_traj_data.json"
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayFiles:
+    instance_mask: np.ndarray  # HxWx3 as cv2.imread gives it (the colour keys' channel order)
+    color_to_object_id: dict[tuple[int, int, int], str]
+
+
+def replay_files(episode_dir: Path, image_index: int) -> ReplayFiles | None:
+    """The replay instance mask of one frame and the colour table, or None when the episode was not replayed."""
+    mask_path = episode_dir / INSTANCE_MASKS / f"{image_index:09d}.png"
+    table_path = episode_dir / AUGMENTED_TRAJ
+    if not mask_path.exists() and not table_path.exists():
+        return None
+    if not table_path.exists():
+        raise EpisodeError("missing_replay", f"{table_path}: instance masks exist but this file does not")
+    return ReplayFiles(read_instance_mask(mask_path), read_color_to_object_id(table_path))
+
+
+def instance_ids(replay: ReplayFiles) -> np.ndarray:
+    """Per pixel of the 300x300 frame, the index into ``sorted(replay.color_to_object_id)`` (-1: unknown colour)."""
+    mask = cv2.resize(replay.instance_mask, (FRAME_SIZE, FRAME_SIZE), interpolation=cv2.INTER_NEAREST)
+    colors = sorted(replay.color_to_object_id)
+    packed = (mask[..., 0].astype(np.int64) << 16) | (mask[..., 1].astype(np.int64) << 8) | mask[..., 2]
+    keys = np.array([(r << 16) | (g << 8) | b for r, g, b in colors], dtype=np.int64)
+    order = np.argsort(keys)
+    position = np.searchsorted(keys[order], packed)
+    position = np.clip(position, 0, len(keys) - 1)
+    found = keys[order][position] == packed
+    return np.where(found, order[position], -1)
+
+
+def visible_objects(replay: ReplayFiles, hidden: np.ndarray | None, min_area: int,
+                    class_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes [n,4] and classes [n] of every object with at least ``min_area`` visible pixels outside ``hidden``.
+
+    Classes index ``class_names`` by the object's type (0 when the detector has no such class). Boxes are
+    sorted by (y1, x1, object id) so the oracle's region order is deterministic.
+    """
+    ids = instance_ids(replay)
+    if hidden is not None:
+        ids = np.where(hidden, -1, ids)
+    object_ids = [replay.color_to_object_id[c] for c in sorted(replay.color_to_object_id)]
+    index_of = {name: i for i, name in enumerate(class_names)}
+    found = []
+    for index in np.unique(ids[ids >= 0]):
+        pixels = ids == index
+        if int(pixels.sum()) < min_area:
+            continue
+        box = mask_box(pixels)
+        found.append((box[1], box[0], object_ids[index], box, index_of.get(object_type(object_ids[index]), 0)))
+    found.sort(key=lambda item: item[:3])
+    boxes = np.array([item[3] for item in found], dtype=np.float32).reshape(-1, 4)
+    classes = np.array([item[4] for item in found], dtype=np.int64)
+    return boxes, classes
+
+
+def oracle_boxes(episode_dir: Path, pair: PickPlacePair, placed_object_mask: np.ndarray, class_names: Sequence[str],
+                 min_area: int) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Oracle regions of the target frame and of the masked destination frame (the placed object excluded)."""
+    target = replay_files(episode_dir, pair.target_image_index)
+    destination = replay_files(episode_dir, pair.destination_image_index)
+    if target is None or destination is None:
+        raise EpisodeError("missing_replay", f"{episode_dir}: the oracle region source needs "
+                                             f"{INSTANCE_MASKS}/ and {AUGMENTED_TRAJ} (replayed episodes)")
+    return (visible_objects(target, None, min_area, class_names),
+            visible_objects(destination, placed_object_mask, min_area, class_names))

@@ -1,0 +1,473 @@
+"""``alfredfc build``: an ALFRED root in, the ALFRED-fc dataset out.
+
+Stages: scan (reader) -> extract (frames + mask) -> detect -> label -> split + samples -> write. The heavy part
+(extract, detect, label) runs over fixed chunks of pairs; each finished chunk is saved under ``OUT/.work/`` so an
+interrupted build, rerun with the same arguments, skips it. Chunks are the same on every run (the pair list is
+sorted and the chunk size fixed), so a resumed build is byte-identical to an uninterrupted one. The final files
+are assembled from the chunks, streamed into memory-mapped arrays, and ``manifest.json`` is written last: its
+presence marks a finished build.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+import time
+from collections import Counter
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+import alfredfc
+from alfredfc.alfred.frames import frame_path, load_frame
+from alfredfc.alfred.records import EpisodeError, PickPlacePair
+from alfredfc.alfred.rle import decode_rle
+from alfredfc.alfred.walk import EpisodeScan, walk_episodes
+from alfredfc.build import oracle
+from alfredfc.build.label import box_iou
+from alfredfc.build.mask import MaskInputs, mask_placed_object
+from alfredfc.build.samples import PairCandidates, SampleConfig
+from alfredfc.build.split import SplitConfig, make_splits
+from alfredfc.build.write import (
+    file_checksums, read_jsonl, sha256_file, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
+)
+
+FORMAT_VERSION = 1
+CHUNK_PAIRS = 16  # pairs per resumable unit of work
+WORK = ".work"
+OUTPUT_ENTRIES = ("manifest.json", "pairs.jsonl", "rejects.jsonl", "samples", "regions", "images", WORK)
+REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")
+TARGET_FRAME, DESTINATION_FRAME = 0, 1
+
+
+class BuildError(RuntimeError):
+    """The build cannot start or go on (bad arguments, a foreign output folder, --strict with rejects)."""
+
+
+@dataclass(frozen=True)
+class BuildRequest:
+    alfred_root: Path
+    out: Path
+    recipe: dict
+    limit: int | None = None
+    force: bool = False
+    strict: bool = False
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class BuildSummary:
+    out: Path
+    pairs: int
+    rejects: Counter
+    counts: dict
+    shortfalls: dict
+    recall: dict  # frame -> share of pairs with a region at IoU >= positive_iou
+    seconds: dict = field(default_factory=dict)  # stage -> wall seconds in this run
+    resumed_chunks: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class ExtractedPair:
+    """One pair ready for detection: the target frame and the masked destination frame."""
+
+    scan: EpisodeScan
+    target: np.ndarray
+    destination: np.ndarray
+    mask_method: str
+    oracle_boxes: tuple | None  # ((target boxes, classes), (destination boxes, classes)) for the oracle
+
+
+def build(request: BuildRequest) -> BuildSummary:
+    recipe = request.recipe
+    out = request.out
+    seconds: dict[str, float] = {}
+    key = _build_key(request)
+    if _finished_build_matches(out, key):
+        return _summary_from_manifest(out)
+    _prepare_out(out, key, request.force)
+
+    started = time.perf_counter()
+    scans = list(walk_episodes(request.alfred_root, tuple(recipe["source"]["alfred_splits"]),
+                               tuple(recipe["source"]["task_types"]), check_frames=True))
+    seconds["scan"] = time.perf_counter() - started
+    rejects = [_reject(s, "scan", s.status, s.message) for s in scans if s.status != "ok"]
+    usable = [s for s in scans if s.status == "ok"]
+    if request.limit is not None:
+        usable = usable[: request.limit]
+    if not usable:
+        raise BuildError(f"{request.alfred_root}: no usable episode ({len(scans)} found, all rejected: "
+                         f"{dict(Counter(r['reason'] for r in rejects))})")
+
+    chunks = [usable[i:i + CHUNK_PAIRS] for i in range(0, len(usable), CHUNK_PAIRS)]
+    work = out / WORK
+    todo = [i for i in range(len(chunks)) if not _chunk_done(work, i)]
+    detector = _load_detector(recipe) if todo or not (work / "detector.json").is_file() else None
+    if detector is not None:
+        write_json_atomic(work / "detector.json", detector.describe())
+    for stage in ("extract", "detect"):
+        seconds[stage] = 0.0
+    for index in tqdm(todo, desc="extract+detect", unit="chunk", disable=not request.progress):
+        _run_chunk(work, index, chunks[index], detector, recipe, seconds)
+
+    started = time.perf_counter()
+    pairs, chunk_rejects = _assemble(out, len(chunks), recipe, request.progress)
+    rejects.extend(chunk_rejects)
+    seconds["assemble"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    result = _split_and_sample(out, pairs, recipe)
+    rejects.extend(_sample_rejects(pairs, result))
+    seconds["split+samples"] = time.perf_counter() - started
+
+    rejects.sort(key=lambda r: (r["episode"], r["stage"]))
+    write_jsonl_atomic(out / "rejects.jsonl", rejects)
+    recall = _recall(out, pairs, recipe)
+    _write_manifest(out, request, key, scans, result, recall, json.loads((work / "detector.json").read_text()))
+    shutil.rmtree(work)
+    if request.strict and rejects:
+        raise BuildError(f"--strict: {len(rejects)} episode(s) rejected, see {out / 'rejects.jsonl'}")
+    return BuildSummary(out, len(pairs), Counter(r["reason"] for r in rejects), result.counts, result.shortfalls,
+                        recall, seconds, len(chunks) - len(todo))
+
+
+# ---------------------------------------------------------------- output folder and resumption
+
+def _build_key(request: BuildRequest) -> dict:
+    """What makes two builds the same build: the recipe, the root and the limit."""
+    return {"recipe": request.recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
+            "limit": request.limit, "format_version": FORMAT_VERSION}
+
+
+def _finished_build_matches(out: Path, key: dict) -> bool:
+    path = out / "manifest.json"
+    if not path.is_file():
+        return False
+    manifest = json.loads(path.read_text(encoding="utf-8"))
+    return manifest.get("build_key") == key
+
+
+def _prepare_out(out: Path, key: dict, force: bool) -> None:
+    """Refuse a non-empty folder that is not (a start of) this build, unless --force clears our entries from it."""
+    out.mkdir(parents=True, exist_ok=True)
+    state = out / WORK / "build.json"
+    same = state.is_file() and json.loads(state.read_text(encoding="utf-8")) == key
+    if not same and any(out.iterdir()):
+        if not force:
+            raise BuildError(f"{out}: not empty and not an unfinished build of this recipe and root; "
+                             "choose another --out or pass --force to replace the alfredfc output in it")
+        for entry in OUTPUT_ENTRIES:
+            path = out / entry
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+    if not same:
+        write_json_atomic(state, key)
+
+
+def _chunk_done(work: Path, index: int) -> bool:
+    return (work / "chunks" / f"{index:06d}.json").is_file()
+
+
+# ---------------------------------------------------------------- extract, detect, label (per chunk)
+
+def _load_detector(recipe: dict):
+    from alfredfc.build.detect import DetectorConfig, load_detector
+
+    return load_detector(DetectorConfig.from_recipe(recipe["detector"]))
+
+
+def _run_chunk(work: Path, index: int, scans: Sequence[EpisodeScan], detector, recipe: dict,
+               seconds: dict) -> None:
+    started = time.perf_counter()
+    extracted, metas = [], []
+    for scan in scans:
+        try:
+            extracted.append(extract_pair(scan, recipe, detector.class_names))
+        except EpisodeError as error:
+            metas.append({"reject": _reject(scan, "extract", error.reason, error.message)})
+    seconds["extract"] += time.perf_counter() - started
+
+    started = time.perf_counter()
+    frames = [image for pair in extracted for image in (pair.target, pair.destination)]
+    if recipe["regions"]["source"] == "oracle":
+        boxes = [b for pair in extracted for b, _ in pair.oracle_boxes]
+        classes = [c for pair in extracted for _, c in pair.oracle_boxes]
+        regions = detector.regions_for_boxes(frames, boxes, classes) if frames else []
+    else:
+        regions = detector.detect(frames) if frames else []
+    seconds["detect"] += time.perf_counter() - started
+
+    arrays = {name: [] for name in REGION_ARRAYS if name != "pair_index"}
+    arrays["slot"] = []
+    for slot, pair in enumerate(extracted):
+        scan = pair.scan
+        target_regions, destination_regions = regions[2 * slot], regions[2 * slot + 1]
+        for frame, frame_regions, truth in ((TARGET_FRAME, target_regions, scan.pair.target_box),
+                                            (DESTINATION_FRAME, destination_regions, scan.pair.destination_box)):
+            n = len(frame_regions.boxes)
+            arrays["features"].append(frame_regions.features)
+            arrays["boxes"].append(frame_regions.boxes)
+            arrays["geometry"].append(frame_regions.geometry)
+            arrays["scores"].append(frame_regions.scores)
+            arrays["classes"].append(frame_regions.classes)
+            arrays["frame"].append(np.full(n, frame, np.uint8))
+            arrays["iou"].append(box_iou(frame_regions.boxes, np.asarray([truth], np.float32))[:, 0]
+                                 .astype(np.float32))
+            arrays["slot"].append(np.full(n, slot, np.int32))
+        png = _encode_png(pair.destination)
+        write_bytes_atomic(work / "images" / f"{index:06d}-{slot:02d}-destination.png", png)
+        metas.append(_pair_meta(scan, pair.mask_method, len(target_regions.boxes), len(destination_regions.boxes),
+                                slot))
+    shapes = {"features": (0, 1024), "boxes": (0, 4), "geometry": (0, 7)}
+    stacked = {name: (np.concatenate(parts) if parts else np.zeros(shapes.get(name, (0,)), np.float32))
+               for name, parts in arrays.items()}
+    buffer = io.BytesIO()
+    np.savez(buffer, **stacked)
+    write_bytes_atomic(work / "chunks" / f"{index:06d}.npz", buffer.getvalue())
+    write_bytes_atomic(work / "chunks" / f"{index:06d}.json", (to_json(metas) + "\n").encode("utf-8"))
+
+
+def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) -> ExtractedPair:
+    """Frames of the pair, the after-place frame with the placed object masked, and oracle boxes when asked."""
+    pair: PickPlacePair = scan.pair
+    episode = pair.episode
+    target = load_frame(frame_path(episode, pair.target_image_index))
+    after_place = load_frame(frame_path(episode, pair.destination_image_index))
+    put_first = load_frame(frame_path(episode, pair.put.first_image))
+    replay = oracle.replay_files(episode.episode_dir, pair.destination_image_index)
+    inputs = MaskInputs(
+        after_place=after_place,
+        put_block_first=put_first,
+        receptacle_mask=decode_rle(pair.put.mask_rle),
+        pickup_first=target,
+        pickup_held=load_frame(frame_path(episode, pair.pickup.last_image)),
+        instance_mask=replay.instance_mask if replay else None,
+        color_to_object_id=replay.color_to_object_id if replay else None,
+        placed_object_id=pair.put.object_id,
+        source=scan.episode_id,
+    )
+    masked = mask_placed_object(inputs, fill=recipe["mask"]["fill"])
+    oracle_boxes = None
+    if recipe["regions"]["source"] == "oracle":
+        oracle_boxes = oracle.oracle_boxes(episode.episode_dir, pair, masked.object_mask, class_names,
+                                           int(recipe["regions"]["oracle_min_area"]))
+    return ExtractedPair(scan, target, masked.image, masked.method, oracle_boxes)
+
+
+def _encode_png(image_rgb: np.ndarray) -> bytes:
+    ok, data = cv2.imencode(".png", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError("cv2 could not encode a PNG")
+    return data.tobytes()
+
+
+def _pair_meta(scan: EpisodeScan, mask_method: str, n_target: int, n_destination: int, slot: int) -> dict:
+    pair = scan.pair
+    return {
+        "slot": slot,
+        "episode": scan.episode_id,
+        "alfred_split": scan.alfred_split,
+        "scene": pair.episode.scene,
+        "object_type": pair.object_type,
+        "receptacle_type": pair.receptacle_type,
+        "target_image": pair.target_image,
+        "destination_image": pair.destination_image,
+        "target_source": str(frame_path(pair.episode, pair.target_image_index)),
+        "target_box": [float(v) for v in pair.target_box],
+        "destination_box": [float(v) for v in pair.destination_box],
+        "mask_method": mask_method,
+        "instructions": [{"repeat_idx": a.repeat_idx, "text": a.task_desc} for a in pair.episode.annotations],
+        "n_target_regions": n_target,
+        "n_destination_regions": n_destination,
+    }
+
+
+def _reject(scan: EpisodeScan, stage: str, reason: str, message: str) -> dict:
+    return {"episode": scan.episode_id, "alfred_split": scan.alfred_split, "stage": stage, "reason": reason,
+            "message": message}
+
+
+# ---------------------------------------------------------------- assemble the final files
+
+def _chunk_metas(work: Path, n_chunks: int) -> Iterator[tuple[int, list[dict]]]:
+    for index in range(n_chunks):
+        yield index, json.loads((work / "chunks" / f"{index:06d}.json").read_text(encoding="utf-8"))
+
+
+def _assemble(out: Path, n_chunks: int, recipe: dict, progress: bool) -> tuple[list[dict], list[dict]]:
+    """pairs.jsonl, images/ and regions/*.npy from the chunks, streaming one chunk at a time."""
+    work = out / WORK
+    pairs, rejects = [], []
+    for index, metas in _chunk_metas(work, n_chunks):
+        for meta in metas:
+            if "reject" in meta:
+                rejects.append(meta["reject"])
+            else:
+                pairs.append({**meta, "chunk": index})
+    total = sum(p["n_target_regions"] + p["n_destination_regions"] for p in pairs)
+    features_dtype = np.dtype(recipe["output"]["features_dtype"])
+    layout = {"features": (features_dtype, (total, 1024)), "boxes": (np.float32, (total, 4)),
+              "geometry": (np.float32, (total, 7)), "scores": (np.float32, (total,)),
+              "classes": (np.int64, (total,)), "pair_index": (np.int32, (total,)),
+              "frame": (np.uint8, (total,)), "iou": (np.float32, (total,))}
+    regions_dir = out / "regions"
+    regions_dir.mkdir(parents=True, exist_ok=True)
+    maps = {name: np.lib.format.open_memmap(regions_dir / f"{name}.npy.tmp", mode="w+", dtype=dtype, shape=shape)
+            for name, (dtype, shape) in layout.items()}
+
+    row = 0
+    by_chunk: dict[int, list[tuple[int, dict]]] = {}
+    for pair_index, pair in enumerate(pairs):
+        by_chunk.setdefault(pair["chunk"], []).append((pair_index, pair))
+    lines = []
+    for index in tqdm(sorted(by_chunk), desc="assemble", unit="chunk", disable=not progress):
+        with np.load(work / "chunks" / f"{index:06d}.npz", allow_pickle=False) as chunk:
+            arrays = {name: chunk[name] for name in chunk.files}
+        for pair_index, pair in by_chunk[index]:
+            selected = arrays["slot"] == pair["slot"]
+            n = int(selected.sum())
+            for name in REGION_ARRAYS:
+                if name == "pair_index":
+                    maps[name][row:row + n] = pair_index
+                else:
+                    maps[name][row:row + n] = arrays[name][selected].astype(layout[name][0], copy=False)
+            n_target = pair["n_target_regions"]
+            images = _write_pair_images(out, work, index, pair, pair_index)
+            lines.append(_pair_line(pair, pair_index, row, n_target, n, images))
+            row += n
+    for name, array in maps.items():
+        array.flush()
+        del array
+    maps.clear()
+    for name in layout:
+        (regions_dir / f"{name}.npy.tmp").replace(regions_dir / f"{name}.npy")
+    write_jsonl_atomic(out / "pairs.jsonl", lines)
+    return lines, rejects
+
+
+def _write_pair_images(out: Path, work: Path, chunk: int, pair: dict, pair_index: int) -> dict:
+    source = Path(pair["target_source"])
+    target_name = f"images/{pair_index:06d}-target{source.suffix.lower()}"
+    destination_name = f"images/{pair_index:06d}-destination.png"
+    write_bytes_atomic(out / target_name, source.read_bytes())
+    shutil.copyfile(work / "images" / f"{chunk:06d}-{pair['slot']:02d}-destination.png", out / destination_name)
+    return {"target": target_name, "destination": destination_name}
+
+
+def _pair_line(pair: dict, pair_index: int, row: int, n_target: int, n: int, images: dict) -> dict:
+    keep = ("episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
+            "destination_image", "target_box", "destination_box", "mask_method", "instructions")
+    line = {name: pair[name] for name in keep}
+    line.update(pair_index=pair_index, target_regions=[row, row + n_target],
+                destination_regions=[row + n_target, row + n], images=images)
+    return line
+
+
+# ---------------------------------------------------------------- split, samples, rejects, manifest
+
+def pair_candidates(pairs: Sequence[dict], iou: np.ndarray) -> list[PairCandidates]:
+    """The sampling view of pairs.jsonl lines and regions/iou.npy (also used by ``alfredfc split``)."""
+    candidates = []
+    for line in pairs:
+        t0, t1 = line["target_regions"]
+        d0, d1 = line["destination_regions"]
+        candidates.append(PairCandidates(
+            pair_index=line["pair_index"], episode=line["episode"], alfred_split=line["alfred_split"],
+            scene=line["scene"], object_type=line["object_type"], receptacle_type=line["receptacle_type"],
+            instructions=tuple((i["repeat_idx"], i["text"]) for i in line["instructions"]),
+            target_rows=np.arange(t0, t1), target_ious=np.asarray(iou[t0:t1], np.float64),
+            destination_rows=np.arange(d0, d1), destination_ious=np.asarray(iou[d0:d1], np.float64),
+        ))
+    return candidates
+
+
+def write_samples(out: Path, result) -> None:
+    for split, samples in result.samples.items():
+        write_jsonl_atomic(out / "samples" / f"{split}.jsonl", (vars(s) for s in samples))
+
+
+def _split_and_sample(out: Path, pairs: list[dict], recipe: dict):
+    iou = np.load(out / "regions" / "iou.npy", mmap_mode="r")
+    result = make_splits(pair_candidates(pairs, iou), SplitConfig.from_recipe(recipe["split"]),
+                         SampleConfig.from_recipe(recipe["samples"]), int(recipe["seed"]))
+    write_samples(out, result)
+    return result
+
+
+def _sample_rejects(pairs: list[dict], result) -> list[dict]:
+    """Pairs that made it through detection but are in no sample, with why."""
+    used = {s.episode for samples in result.samples.values() for s in samples}
+    rejects = []
+    for line in pairs:
+        episode = line["episode"]
+        if episode in used:
+            continue
+        reason = "not_in_a_split" if episode in result.excluded else "no_samples"
+        message = result.excluded.get(episode, "no positive target and destination regions, or trimmed to size")
+        rejects.append({"episode": episode, "alfred_split": line["alfred_split"], "stage": "samples",
+                        "reason": reason, "message": message})
+    return rejects
+
+
+def _recall(out: Path, pairs: list[dict], recipe: dict) -> dict:
+    """Share of pairs whose ground truth has a region at IoU >= positive_iou, per frame: it bounds the samples."""
+    iou = np.load(out / "regions" / "iou.npy", mmap_mode="r")
+    threshold = float(recipe["samples"]["positive_iou"])
+    hits = {"target": 0, "destination": 0}
+    for line in pairs:
+        for frame in hits:
+            start, stop = line[f"{frame}_regions"]
+            hits[frame] += bool(stop > start and iou[start:stop].max() >= threshold)
+    return {frame: (count / len(pairs) if pairs else 0.0) for frame, count in hits.items()}
+
+
+def source_fingerprint(scans: Sequence[EpisodeScan]) -> str:
+    """sha256 over the sorted (episode id, traj_data.json sha256) of every episode the build looked at."""
+    digest = hashlib.sha256()
+    for scan in sorted(scans, key=lambda s: s.episode_id):
+        digest.update(f"{scan.episode_id}\t{scan.traj_sha256 or '-'}\n".encode("utf-8"))
+    return digest.hexdigest()
+
+
+def _write_manifest(out: Path, request: BuildRequest, key: dict, scans, result, recall: dict,
+                    detector: dict) -> None:
+    relative = ["pairs.jsonl", "rejects.jsonl"]
+    relative += [f"samples/{split}.jsonl" for split in result.samples]
+    relative += [f"regions/{name}.npy" for name in REGION_ARRAYS]
+    relative += sorted(p.relative_to(out).as_posix() for p in (out / "images").iterdir())
+    manifest = {
+        "name": request.recipe["name"],
+        "version": request.recipe["version"],
+        "format_version": FORMAT_VERSION,
+        "created_by": f"alfredfc {alfredfc.__version__}",
+        "recipe": request.recipe,
+        "seed": request.recipe["seed"],
+        "limit": request.limit,
+        "source": {"alfred_root": key["alfred_root"], "episodes": len(scans),
+                   "fingerprint": source_fingerprint(scans)},
+        "detector": detector,
+        "features_dtype": request.recipe["output"]["features_dtype"],
+        "counts": result.counts,
+        "shortfalls": result.shortfalls,
+        "recall_at_positive_iou": recall,
+        "build_key": key,
+        "files": file_checksums(out, relative),
+    }
+    write_json_atomic(out / "manifest.json", manifest)
+
+
+def _summary_from_manifest(out: Path) -> BuildSummary:
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    rejects = Counter(r["reason"] for r in read_jsonl(out / "rejects.jsonl"))
+    pairs = sum(1 for _ in open(out / "pairs.jsonl", encoding="utf-8"))
+    return BuildSummary(out, pairs, rejects, manifest["counts"], manifest["shortfalls"],
+                        manifest["recall_at_positive_iou"])
+

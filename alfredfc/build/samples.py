@@ -1,0 +1,298 @@
+"""Make balanced positive/negative samples from the labelled regions of the pairs of ONE split.
+
+A sample is (instruction, target-frame region, destination-frame region) with labels ``y_targ``, ``y_dest`` and
+``y = y_targ AND y_dest``. A positive takes an instruction of the pair's own episode and a positive region (IoU >=
+``positive_iou``) of each frame. A negative is made by one of three kinds, drawn at random with
+``negative_kinds`` proportions:
+
+- ``region``: a region of the same frame with IoU <= ``negative_iou`` replaces the target or the destination
+  candidate (its label is 0, the other stays 1);
+- ``instruction``: a positive sample whose instruction is replaced by one of another episode whose object type AND
+  receptacle type both differ from the image pair's, so both labels are truly 0;
+- ``both``: the two at once.
+
+Regions with IoU between the thresholds are never used. Samples are spread evenly over instructions: the
+instructions of the split are visited in rounds (reshuffled every round), and each visit makes one sample that
+uses that instruction; a visit makes a positive or a negative, whichever is further behind its quota. No
+(instruction text, target region, destination region) triple occurs twice.
+
+In a sample line, ``episode`` is the episode of the images, ``instruction_episode`` the episode the instruction
+comes from, and ``repeat_idx`` indexes ``instruction_episode``'s annotations.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from alfredfc.build.label import POSITIVE, region_labels
+
+NEGATIVE_KINDS = ("region", "instruction", "both")
+
+
+@dataclass(frozen=True, eq=False)
+class PairCandidates:
+    """One image pair as sampling sees it: its instructions and the labelled regions of both frames.
+
+    ``target_rows``/``destination_rows`` are global row indices into ``regions/``; ``*_ious`` their IoU with that
+    frame's ground-truth box.
+    """
+
+    pair_index: int
+    episode: str
+    alfred_split: str
+    scene: int
+    object_type: str
+    receptacle_type: str
+    instructions: tuple[tuple[int, str], ...]  # (repeat_idx, task_desc)
+    target_rows: np.ndarray
+    target_ious: np.ndarray
+    destination_rows: np.ndarray
+    destination_ious: np.ndarray
+
+    def __post_init__(self) -> None:
+        for frame in ("target", "destination"):
+            rows, ious = getattr(self, f"{frame}_rows"), getattr(self, f"{frame}_ious")
+            if np.ndim(rows) != 1 or np.shape(rows) != np.shape(ious):
+                raise ValueError(
+                    f"pair {self.pair_index} ({self.episode}): {frame}_rows {np.shape(rows)} and "
+                    f"{frame}_ious {np.shape(ious)} must be 1-d of the same length"
+                )
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One line of ``samples/<split>.jsonl`` (field order is the line's key order)."""
+
+    sample_id: str
+    split: str
+    episode: str
+    repeat_idx: int
+    instruction: str
+    instruction_episode: str
+    target_region: int
+    destination_region: int
+    target_iou: float
+    destination_iou: float
+    y_targ: int
+    y_dest: int
+    y: int
+    negative_kind: str  # 'none' for positives
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    positive_iou: float = 0.7
+    negative_iou: float = 0.3
+    negative_kinds: Mapping[str, float] = field(
+        default_factory=lambda: {"region": 1 / 3, "instruction": 1 / 3, "both": 1 / 3}
+    )
+    max_positives_per_instruction: int = 4  # distinct positive region pairs one instruction may be used with
+    balance_ratio: float = 1.0  # negatives per positive
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.negative_iou < self.positive_iou <= 1:
+            raise ValueError(f"need 0 <= negative_iou < positive_iou <= 1, "
+                             f"got {self.negative_iou}, {self.positive_iou}")
+        unknown = sorted(set(self.negative_kinds) - set(NEGATIVE_KINDS))
+        if unknown or not self.negative_kinds:
+            raise ValueError(f"negative_kinds must be a non-empty subset of {NEGATIVE_KINDS}, got {unknown or '{}'}")
+        if any(weight < 0 for weight in self.negative_kinds.values()) or sum(self.negative_kinds.values()) <= 0:
+            raise ValueError(f"negative_kinds proportions must be >= 0 with a positive sum: "
+                             f"{dict(self.negative_kinds)}")
+        if self.max_positives_per_instruction < 1 or self.balance_ratio <= 0:
+            raise ValueError("max_positives_per_instruction must be >= 1 and balance_ratio > 0")
+
+    @classmethod
+    def from_recipe(cls, section: Mapping) -> SampleConfig:
+        """From the recipe's ``[samples]`` table; absent keys keep their defaults, unknown keys are an error."""
+        known = {"positive_iou", "negative_iou", "negative_kinds", "max_positives_per_instruction", "balance_ratio"}
+        unknown = sorted(set(section) - known)
+        if unknown:
+            raise ValueError(f"[samples]: unknown key(s) {unknown}; known: {sorted(known)}")
+        values = dict(section)
+        if "negative_kinds" in values:
+            values["negative_kinds"] = {str(k): float(v) for k, v in values["negative_kinds"].items()}
+        return cls(**values)
+
+
+def sample_id(episode: str, repeat_idx: int, instruction_episode: str, target_region: int,
+              destination_region: int, negative_kind: str) -> str:
+    """16 hex chars of sha1 over what makes a sample; independent of the split it lands in."""
+    key = f"{episode}|{repeat_idx}|{instruction_episode}|{target_region}|{destination_region}|{negative_kind}"
+    return hashlib.sha1(key.encode("utf-8")).hexdigest()[:16]
+
+
+def sample_quotas(size: int, balance_ratio: float) -> tuple[int, int]:
+    """(positives, negatives) that make ``size`` samples at ``balance_ratio`` negatives per positive."""
+    positives = int(round(size / (1 + balance_ratio)))
+    return positives, size - positives
+
+
+def sample_capacity(pair: PairCandidates, config: SampleConfig) -> int:
+    """How many balanced samples the pair supports by itself: its positives plus as many negatives."""
+    n_target = int(np.sum(np.asarray(pair.target_ious) >= config.positive_iou))
+    n_destination = int(np.sum(np.asarray(pair.destination_ious) >= config.positive_iou))
+    per_instruction = min(config.max_positives_per_instruction, n_target * n_destination)
+    return int(round(len(pair.instructions) * per_instruction * (1 + config.balance_ratio)))
+
+
+def make_samples(pairs: Sequence[PairCandidates], split: str, size: int, config: SampleConfig,
+                 rng: np.random.Generator) -> tuple[Sample, ...]:
+    """Up to ``size`` samples from ``pairs`` (all of one split), balanced, sorted by sample_id.
+
+    Fewer come back when the pairs cannot give more; the caller reports the shortfall.
+    """
+    frames = [_LabelledPair(pair, config) for pair in sorted(pairs, key=lambda p: (p.episode, p.pair_index))]
+    slots = [(frame, repeat_idx, text) for frame in frames for repeat_idx, text in frame.pair.instructions]
+    want_pos, want_neg = sample_quotas(size, config.balance_ratio)
+    partners = _instruction_partners(frames)
+    kinds = [kind for kind in NEGATIVE_KINDS if config.negative_kinds.get(kind, 0) > 0]
+    weights = np.array([config.negative_kinds[kind] for kind in kinds], dtype=np.float64)
+    weights /= weights.sum()
+
+    used: set[tuple[str, int, int]] = set()  # (instruction text, target row, destination row)
+    made: dict[str, list[Sample]] = {"pos": [], "neg": []}
+    quota = {"pos": want_pos, "neg": want_neg}
+    exhausted: dict[str, set[int]] = {"pos": set(), "neg": set()}  # slots that can make no more of a label
+
+    def wanted() -> list[str]:
+        """Labels still short of their quota, the one furthest behind first."""
+        short = [label for label in ("pos", "neg") if len(made[label]) < quota[label]]
+        return sorted(short, key=lambda label: len(made[label]) / quota[label])
+
+    while wanted():
+        open_slots = [i for i in range(len(slots)) if any(i not in exhausted[label] for label in wanted())]
+        if not open_slots:
+            break
+        for slot_index in map(int, rng.permutation(open_slots)):  # one round over the instructions
+            frame, repeat_idx, text = slots[slot_index]
+            for label in wanted():
+                if slot_index in exhausted[label]:
+                    continue
+                if label == "pos":
+                    sample = _positive(frame, repeat_idx, text, split, used, rng)
+                else:
+                    sample = _any_negative(kinds, weights, frame, repeat_idx, text, split, partners, used, rng)
+                if sample is not None:
+                    made[label].append(sample)
+                    break
+                exhausted[label].add(slot_index)
+
+    positives, negatives = made["pos"], made["neg"]
+    keep_pos = min(len(positives), int(round(len(negatives) / config.balance_ratio)))
+    keep_neg = min(len(negatives), int(round(keep_pos * config.balance_ratio)))
+    kept = positives[:keep_pos] + negatives[:keep_neg]
+    return tuple(sorted(kept, key=lambda s: s.sample_id))
+
+
+class _LabelledPair:
+    """A pair's positive and negative regions per frame (unused regions dropped)."""
+
+    def __init__(self, pair: PairCandidates, config: SampleConfig):
+        self.pair = pair
+        self.regions: dict[tuple[str, int], list[tuple[int, float]]] = {}  # (frame, label) -> [(row, iou)]
+        for frame in ("target", "destination"):
+            rows = np.asarray(getattr(pair, f"{frame}_rows"), dtype=np.int64)
+            ious = np.asarray(getattr(pair, f"{frame}_ious"), dtype=np.float64)
+            labels = region_labels(ious, config.positive_iou, config.negative_iou)
+            self.regions[frame, 1] = [(int(r), float(v)) for r, v, lab in zip(rows, ious, labels) if lab == POSITIVE]
+            self.regions[frame, 0] = [(int(r), float(v)) for r, v, lab in zip(rows, ious, labels) if lab == 0]
+        self.max_positives = config.max_positives_per_instruction
+        self.positives_made: dict[int, int] = {}  # repeat_idx -> positives made with it
+
+    @property
+    def has_positives(self) -> bool:
+        return bool(self.regions["target", 1]) and bool(self.regions["destination", 1])
+
+
+def _instruction_partners(frames: list[_LabelledPair]) -> dict[tuple[str, str], list[_LabelledPair]]:
+    """For each (object type, receptacle type): the pairs whose object AND receptacle type both differ."""
+    type_pairs = {(f.pair.object_type, f.pair.receptacle_type) for f in frames}
+    usable = [f for f in frames if f.has_positives]
+    return {
+        (obj, rec): [f for f in usable if f.pair.object_type != obj and f.pair.receptacle_type != rec]
+        for obj, rec in type_pairs
+    }
+
+
+def _positive(frame: _LabelledPair, repeat_idx: int, text: str, split: str, used: set,
+              rng: np.random.Generator) -> Sample | None:
+    if frame.positives_made.get(repeat_idx, 0) >= frame.max_positives:
+        return None
+    choice = _pick_regions(frame, (1, 1), text, used, rng)
+    if choice is None:
+        return None
+    frame.positives_made[repeat_idx] = frame.positives_made.get(repeat_idx, 0) + 1
+    return _make_sample(frame, frame, repeat_idx, text, choice, (1, 1), "none", split, used)
+
+
+def _any_negative(kinds: list[str], weights: np.ndarray, frame: _LabelledPair, repeat_idx: int, text: str,
+                  split: str, partners: dict, used: set, rng: np.random.Generator) -> Sample | None:
+    """A negative whose kind is drawn with ``weights``; the other kinds are tried when that one is used up."""
+    for k in rng.choice(len(kinds), size=len(kinds), replace=False, p=weights):
+        sample = _negative(kinds[k], frame, repeat_idx, text, split, partners, used, rng)
+        if sample is not None:
+            return sample
+    return None
+
+
+def _negative(kind: str, frame: _LabelledPair, repeat_idx: int, text: str, split: str,
+              partners: dict, used: set, rng: np.random.Generator) -> Sample | None:
+    """A negative of ``kind`` that uses this slot's instruction, or None when none is left."""
+    if kind == "region":
+        images = [frame]
+    else:
+        candidates = partners.get((frame.pair.object_type, frame.pair.receptacle_type), [])
+        images = [candidates[i] for i in rng.permutation(len(candidates))]
+    for image_pair in images:
+        # (target label, destination label): an instruction negative keeps both true regions; the others swap
+        # one side, drawn at random, for a clear miss
+        label_options = [(1, 1)] if kind == "instruction" else [((0, 1), (1, 0))[i] for i in rng.permutation(2)]
+        for wanted in label_options:
+            choice = _pick_regions(image_pair, wanted, text, used, rng)
+            if choice is not None:
+                y = wanted if kind == "region" else (0, 0)
+                return _make_sample(image_pair, frame, repeat_idx, text, choice, y, kind, split, used)
+    return None
+
+
+def _pick_regions(frame: _LabelledPair, wanted: tuple[int, int], text: str, used: set,
+                  rng: np.random.Generator) -> tuple[tuple[int, float], tuple[int, float]] | None:
+    """A random (target, destination) region pair of the wanted labels not yet used with ``text``."""
+    targets, destinations = frame.regions["target", wanted[0]], frame.regions["destination", wanted[1]]
+    if not targets or not destinations:
+        return None
+    for _ in range(4):  # random tries first: collisions are rare while the pool is large
+        t, d = targets[rng.integers(len(targets))], destinations[rng.integers(len(destinations))]
+        if (text, t[0], d[0]) not in used:
+            return t, d
+    combos = [(t, d) for t in targets for d in destinations if (text, t[0], d[0]) not in used]
+    return combos[rng.integers(len(combos))] if combos else None
+
+
+def _make_sample(image_pair: _LabelledPair, instruction_pair: _LabelledPair, repeat_idx: int, text: str,
+                 regions: tuple[tuple[int, float], tuple[int, float]], y: tuple[int, int], kind: str,
+                 split: str, used: set) -> Sample:
+    (target_row, target_iou), (destination_row, destination_iou) = regions
+    used.add((text, target_row, destination_row))
+    episode, instruction_episode = image_pair.pair.episode, instruction_pair.pair.episode
+    return Sample(
+        sample_id=sample_id(episode, repeat_idx, instruction_episode, target_row, destination_row, kind),
+        split=split,
+        episode=episode,
+        repeat_idx=repeat_idx,
+        instruction=text,
+        instruction_episode=instruction_episode,
+        target_region=target_row,
+        destination_region=destination_row,
+        target_iou=round(target_iou, 6),
+        destination_iou=round(destination_iou, 6),
+        y_targ=y[0],
+        y_dest=y[1],
+        y=int(y[0] and y[1]),
+        negative_kind=kind,
+    )

@@ -1,0 +1,134 @@
+"""Assign episodes to train/val/test, then make each split's samples from its own pairs only.
+
+Splitting comes first so that nothing leaks: an instruction negative borrows its instruction from an episode of the
+same split. Groups (episodes by default, scenes as an option) never straddle two splits. Test takes every group of
+the test sources (ALFRED valid_seen + valid_unseen); the groups of the train sources (ALFRED train) go to val until
+val holds about ``val / (train + val)`` of the pool's sample capacity, the rest to train. A split the pool cannot
+fill keeps what exists and reports the shortfall; nothing is ever duplicated to fill it.
+
+``make_splits`` is a pure function of its arguments, so ``alfredfc split`` can re-run it on a stored dataset.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from alfredfc.build.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
+
+SPLITS = ("train", "val", "test")
+GROUP_BY = ("episode", "scene")
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    sizes: Mapping[str, int] = field(default_factory=lambda: {"train": 4420, "val": 642, "test": 686})
+    group_by: str = "episode"
+    train_sources: tuple[str, ...] = ("train",)  # ALFRED splits that feed train and val
+    test_sources: tuple[str, ...] = ("valid_seen", "valid_unseen")
+
+    def __post_init__(self) -> None:
+        if set(self.sizes) != set(SPLITS) or any(int(n) < 0 for n in self.sizes.values()):
+            raise ValueError(f"sizes must give a count >= 0 for exactly {SPLITS}, got {dict(self.sizes)}")
+        if self.group_by not in GROUP_BY:
+            raise ValueError(f"group_by must be one of {GROUP_BY}, got {self.group_by!r}")
+        overlap = set(self.train_sources) & set(self.test_sources)
+        if overlap:
+            raise ValueError(f"ALFRED split(s) {sorted(overlap)} are in both train_sources and test_sources")
+
+    @classmethod
+    def from_recipe(cls, section: Mapping) -> SplitConfig:
+        """From the recipe's ``[split]`` table; absent keys keep their defaults, unknown keys are an error."""
+        known = {"sizes", "group_by", "train_sources", "test_sources"}
+        unknown = sorted(set(section) - known)
+        if unknown:
+            raise ValueError(f"[split]: unknown key(s) {unknown}; known: {sorted(known)}")
+        values = dict(section)
+        if "sizes" in values:
+            values["sizes"] = {str(k): int(v) for k, v in values["sizes"].items()}
+        for key in ("train_sources", "test_sources"):
+            if key in values:
+                values[key] = tuple(values[key])
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class SplitResult:
+    samples: dict[str, tuple[Sample, ...]]  # split -> samples sorted by sample_id
+    assignment: dict[str, str]  # episode -> split, for every episode that is in a split
+    excluded: dict[str, str]  # episode -> why it is in no split
+    shortfalls: dict[str, int]  # split -> samples missing from its size (0 when filled)
+    counts: dict[str, dict[str, int]]  # split -> samples, positives, negatives, per negative kind, episodes, pairs
+
+
+def make_splits(pairs: Sequence[PairCandidates], split_config: SplitConfig, sample_config: SampleConfig,
+                seed: int) -> SplitResult:
+    """Split ``pairs`` by group and make each split's balanced samples (deterministic for a seed)."""
+    pairs = sorted(pairs, key=lambda p: (p.episode, p.pair_index))
+    groups: dict[str, list[PairCandidates]] = defaultdict(list)
+    for pair in pairs:
+        groups[pair.episode if split_config.group_by == "episode" else f"scene {pair.scene}"].append(pair)
+
+    by_split: dict[str, list[PairCandidates]] = {split: [] for split in SPLITS}
+    excluded: dict[str, str] = {}
+    train_pool: list[tuple[str, list[PairCandidates]]] = []
+    for key in sorted(groups):
+        members = groups[key]
+        sources = {pair.alfred_split for pair in members}
+        if sources & set(split_config.test_sources):
+            for pair in members:
+                if pair.alfred_split in split_config.test_sources:
+                    by_split["test"].append(pair)
+                else:
+                    excluded[pair.episode] = f"its {split_config.group_by} group {key!r} is in test"
+        elif sources & set(split_config.train_sources):
+            train_pool.append((key, [p for p in members if p.alfred_split in split_config.train_sources]))
+        for pair in members:
+            if pair.alfred_split not in (*split_config.train_sources, *split_config.test_sources):
+                excluded[pair.episode] = f"ALFRED split {pair.alfred_split!r} is in no source list"
+
+    val_keys = _val_groups(train_pool, split_config.sizes, sample_config, np.random.default_rng([seed, 0]))
+    for key, members in train_pool:
+        by_split["val" if key in val_keys else "train"].extend(members)
+
+    samples, shortfalls, counts, assignment = {}, {}, {}, {}
+    for index, split in enumerate(SPLITS, start=1):
+        size = int(split_config.sizes[split])
+        made = make_samples(by_split[split], split, size, sample_config, np.random.default_rng([seed, index]))
+        samples[split] = made
+        shortfalls[split] = size - len(made)
+        counts[split] = _counts(made, by_split[split])
+        assignment.update({pair.episode: split for pair in by_split[split]})
+    return SplitResult(samples, assignment, excluded, shortfalls, counts)
+
+
+def _val_groups(train_pool: list[tuple[str, list[PairCandidates]]], sizes: Mapping[str, int],
+                config: SampleConfig, rng: np.random.Generator) -> set[str]:
+    """Groups, visited in random order, that bring val's sample capacity closest to its share of the pool."""
+    capacity = {key: sum(sample_capacity(pair, config) for pair in members) for key, members in train_pool}
+    share = sizes["val"] / max(sizes["train"] + sizes["val"], 1)
+    target = share * sum(capacity.values())
+    val_keys: set[str] = set()
+    val_capacity = 0
+    for index in rng.permutation(len(train_pool)):
+        key = train_pool[index][0]
+        if capacity[key] > 0 and abs(val_capacity + capacity[key] - target) < abs(val_capacity - target):
+            val_keys.add(key)
+            val_capacity += capacity[key]
+    return val_keys
+
+
+def _counts(samples: tuple[Sample, ...], pairs: list[PairCandidates]) -> dict[str, int]:
+    kinds = Counter(sample.negative_kind for sample in samples)
+    positives = sum(sample.y for sample in samples)
+    return {
+        "samples": len(samples),
+        "positives": positives,
+        "negatives": len(samples) - positives,
+        **{f"negative_{kind}": kinds.get(kind, 0) for kind in NEGATIVE_KINDS},
+        "episodes": len({pair.episode for pair in pairs}),
+        "pairs": len(pairs),
+    }

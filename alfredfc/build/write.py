@@ -1,0 +1,107 @@
+"""Atomic, checksummed writes: nothing in OUT is ever visible under its final name half-written.
+
+Every writer writes to ``<name>.tmp-<pid>`` in the same folder, flushes and fsyncs, then renames; a rename within
+one file system is atomic, so a reader (or a resumed build) sees either the old file or the whole new one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+
+def _temporary(path: Path) -> Path:
+    return path.with_name(f"{path.name}.tmp-{os.getpid()}")
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    os.replace(tmp, path)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temporary(path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        _commit(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def to_json(value) -> str:
+    """Canonical JSON (sorted keys, no NaN): the same data always gives the same bytes."""
+    return json.dumps(value, sort_keys=True, ensure_ascii=False, allow_nan=False)
+
+
+def write_json_atomic(path: Path, value) -> None:
+    text = json.dumps(value, sort_keys=True, ensure_ascii=False, allow_nan=False, indent=2) + "\n"
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_jsonl_atomic(path: Path, rows: Iterable[dict]) -> None:
+    write_bytes_atomic(path, "".join(to_json(row) + "\n" for row in rows).encode("utf-8"))
+
+
+def write_npy_atomic(path: Path, array: np.ndarray) -> None:
+    """A plain .npy (never pickled: object arrays are refused) that ``np.load(mmap_mode='r')`` maps."""
+    if array.dtype == object:
+        raise TypeError(f"{path}: refusing to write an object array (it would need pickle)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temporary(path)
+    try:
+        with open(tmp, "wb") as f:
+            np.lib.format.write_array(f, np.ascontiguousarray(array), allow_pickle=False)
+            f.flush()
+            os.fsync(f.fileno())
+        _commit(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """Every line of a JSONL file; a malformed line raises ValueError naming the file and line."""
+    rows = []
+    with open(path, encoding="utf-8") as f:
+        for number, line in enumerate(f, start=1):
+            if not line.strip():
+                continue
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError as error:
+                raise ValueError(f"{path}:{number}: not valid JSON ({error.msg})") from None
+    return rows
+
+
+def sha256_file(path: Path, chunk_size: int = 1 << 20) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(chunk_size):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def file_checksums(root: Path, relative_paths: Iterable[str] | None = None) -> dict[str, str]:
+    """sha256 of files under ``root`` keyed by relative POSIX path, sorted; by default every file but the manifest,
+    the build's ``.work/`` folder and temporary files."""
+    if relative_paths is None:
+        relative_paths = [
+            p.relative_to(root).as_posix() for p in root.rglob("*")
+            if p.is_file() and ".tmp-" not in p.name and p.relative_to(root).parts[0] not in ("manifest.json", ".work")
+        ]
+    return {relative: sha256_file(root / relative) for relative in sorted(relative_paths)}
+
+
+def read_manifest(out: Path) -> dict:
+    path = out / "manifest.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no manifest: {out} is not a finished alfredfc build")
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)

@@ -1,0 +1,115 @@
+"""Build the ALFRED-fc dataset from an ALFRED root: pairs, masked frames, Faster R-CNN regions, labels, samples,
+splits, manifest. Recipe values come from --recipe (default recipes/alfred-fc.toml); the flags below and
+repeated --set section.key=value override them. An interrupted build resumes when rerun with the same arguments."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from alfredfc.paths import DEFAULT_RECIPE
+
+# flag dest -> recipe key it overrides
+RECIPE_FLAGS = {
+    "seed": "seed",
+    "detector": "regions.source",
+    "detector_weights": "detector.weights",
+    "detector_classes": "detector.classes",
+    "random_init_detector": "detector.random_init",
+    "device": "detector.device",
+    "min_size": "detector.min_size",
+    "batch_size": "detector.batch_size",
+    "mask_fill": "mask.fill",
+    "group_by": "split.group_by",
+}
+
+
+def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
+    """The recipe flags shared by ``build`` and ``demo``."""
+    parser.add_argument("--recipe", type=Path, default=DEFAULT_RECIPE, help="recipe TOML (default: %(default)s)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override any recipe key (TOML value syntax); repeatable")
+    parser.add_argument("--seed", type=int, help="seed of sampling and splitting")
+    parser.add_argument("--detector", choices=("fasterrcnn_resnet50_fpn", "oracle"),
+                        help="region source: the detector, or every object of the replay instance masks")
+    parser.add_argument("--detector-weights", type=str, help="torchvision Faster R-CNN state dict (.pth)")
+    parser.add_argument("--detector-classes", type=str, help="class names of those weights, one per line")
+    parser.add_argument("--random-init-detector", action="store_true", default=None,
+                        help="a seeded random detector (tests and demos only: its regions mean nothing)")
+    parser.add_argument("--device", help="cpu or cuda")
+    parser.add_argument("--min-size", type=int, help="detector input size (shorter side, pixels)")
+    parser.add_argument("--batch-size", type=int, help="frames per detector forward pass")
+    parser.add_argument("--mask-fill", choices=("zeros", "mean", "inpaint"), help="what replaces the placed object")
+    parser.add_argument("--group-by", choices=("episode", "scene"), help="what no two splits may share")
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--limit", type=int, help="use only the first N usable episodes (a quick try)")
+    parser.add_argument("--force", action="store_true", help="replace the alfredfc output in a non-empty --out")
+    parser.add_argument("--strict", action="store_true", help="exit 1 when any episode is rejected")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--alfred-root", type=Path, required=True,
+                        help="the ALFRED folder (holding full_2.1.0/ or json_2.1.0/, or one of those)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    add_recipe_arguments(parser)
+
+
+def effective_recipe(args: argparse.Namespace) -> dict:
+    from alfredfc.recipe import apply_overrides, load_recipe, parse_set_options
+
+    overrides = parse_set_options(args.set)
+    for dest, key in RECIPE_FLAGS.items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            overrides[key] = value
+    return apply_overrides(load_recipe(args.recipe), overrides)
+
+
+def run_build(alfred_root: Path, args: argparse.Namespace):
+    """Build and print the summary; returns the BuildSummary (the demo reuses this)."""
+    import torch
+
+    from alfredfc.build.pipeline import BuildRequest, build
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    request = BuildRequest(alfred_root=alfred_root, out=args.out, recipe=effective_recipe(args),
+                           limit=args.limit, force=args.force, strict=args.strict)
+    summary = build(request)
+    print(format_summary(summary))
+    return summary
+
+
+def format_summary(summary) -> str:
+    lines = [f"ALFRED-fc build in {summary.out}: {summary.pairs} image pairs"]
+    if summary.resumed_chunks:
+        lines.append(f"resumed: {summary.resumed_chunks} chunk(s) of earlier work reused")
+    lines.append(f"{'split':<6} {'samples':>8} {'pos':>6} {'neg':>6} {'region':>7} {'instr':>6} {'both':>6} "
+                 f"{'short':>6}")
+    for split, counts in summary.counts.items():
+        lines.append(f"{split:<6} {counts['samples']:>8} {counts['positives']:>6} {counts['negatives']:>6} "
+                     f"{counts['region']:>7} {counts['instruction']:>6} {counts['both']:>6} "
+                     f"{summary.shortfalls[split]:>6}")
+    recall = ", ".join(f"{frame} {share:.1%}" for frame, share in summary.recall.items())
+    lines.append(f"ground truth found at IoU >= positive threshold: {recall}")
+    if summary.rejects:
+        reasons = ", ".join(f"{reason} {n}" for reason, n in sorted(summary.rejects.items()))
+        lines.append(f"warning: {sum(summary.rejects.values())} episode(s) not in the dataset ({reasons}); "
+                     f"see {summary.out / 'rejects.jsonl'}")
+    if summary.seconds:
+        lines.append("stage seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in summary.seconds.items()))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from alfredfc.build.detector_weights import DetectorWeightsError
+    from alfredfc.build.pipeline import BuildError
+    from alfredfc.recipe import RecipeError
+
+    try:
+        run_build(args.alfred_root, args)
+    except (BuildError, RecipeError, DetectorWeightsError, FileNotFoundError) as error:
+        print(f"alfredfc build: error: {error}", file=sys.stderr)
+        return 1
+    return 0

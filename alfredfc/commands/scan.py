@@ -1,0 +1,86 @@
+"""Count what an ALFRED root holds for ALFRED-fc: per split, episodes of the selected task types, pickup/put pairs,
+their instructions, episodes whose two frames are present, and why the others cannot be used. Frames are not needed
+(a json-only root is fine); with --check-frames, missing or undecodable frames become reject reasons. The root is
+compared with the shipped source manifest, which says whether it can reproduce the dataset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from alfredfc.paths import MANIFESTS_DIR
+
+    parser.add_argument("--alfred-root", type=Path, required=True, help="json_2.1.0/ or full_2.1.0/, or their parent")
+    parser.add_argument("--task-types", default="pick_and_place_simple", help="comma-separated ALFRED task types")
+    parser.add_argument("--json", action="store_true", help="print the counts as one JSON object")
+    parser.add_argument("--jsonl", type=Path, help="write one JSON line per episode to this file")
+    parser.add_argument("--check-frames", action="store_true", help="reject episodes whose frames are missing/bad")
+    parser.add_argument(
+        "--manifest",
+        type=Path,
+        default=MANIFESTS_DIR / "alfred-json_2.1.0-pick_and_place_simple.jsonl",
+        help="source manifest to compare with (default: the shipped json_2.1.0 one)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from alfredfc.alfred.manifest import compare_with_manifest, read_manifest
+    from alfredfc.alfred.summary import scan_record, summarise
+    from alfredfc.alfred.walk import ALL_SPLITS, TRAIN_VALID_SPLITS, find_split_dirs, walk_episodes
+
+    task_types = tuple(t for t in args.task_types.split(",") if t)
+    try:
+        split_dirs = find_split_dirs(args.alfred_root)
+        entries = read_manifest(args.manifest)
+    except (FileNotFoundError, ValueError) as error:
+        print(f"alfredfc scan: {error}", file=sys.stderr)
+        return 2
+    splits = tuple(split for split in ALL_SPLITS if split in split_dirs)
+    scans = list(walk_episodes(args.alfred_root, splits, task_types, check_frames=args.check_frames))
+    if args.jsonl is not None:
+        args.jsonl.parent.mkdir(parents=True, exist_ok=True)
+        with open(args.jsonl, "w", encoding="utf-8") as out:
+            for scan in scans:
+                out.write(json.dumps(scan_record(scan)) + "\n")
+    report = summarise(scans)
+    comparison = compare_with_manifest(scans, entries, args.manifest, TRAIN_VALID_SPLITS, task_types)
+    report["manifest"] = {
+        "path": str(comparison.manifest_path),
+        "matching": comparison.matching,
+        "missing": list(comparison.missing),
+        "modified": list(comparison.modified),
+        "unlisted": list(comparison.unlisted),
+    }
+    report["root"] = {split: str(path) for split, path in split_dirs.items()}
+    print(json.dumps(report) if args.json else _text(report))
+    return 0
+
+
+def _text(report: dict) -> str:
+    lines = [f"{'split':<14}{'episodes':>10}{'pairs':>8}{'instructions':>14}{'frames_present':>16}"]
+    for split, counts in report["splits"].items():
+        lines.append(
+            f"{split:<14}{counts['episodes']:>10}{counts['pairs']:>8}{counts['instructions']:>14}"
+            f"{counts['frames_present']:>16}"
+        )
+    for split, counts in report["splits"].items():
+        for reason, count in counts["rejects"].items():
+            lines.append(f"  {split}: {count} rejected as {reason}")
+    for split, counts in report["unusable_splits"].items():
+        lines.append(f"{split}: {counts['trajectories']} trajectories, unusable (test splits have no plan): "
+                     + ", ".join(f"{reason} {count}" for reason, count in counts["rejects"].items()))
+    manifest = report["manifest"]
+    lines.append(
+        f"manifest {manifest['path']}: {manifest['matching']} matching, {len(manifest['missing'])} missing, "
+        f"{len(manifest['modified'])} modified, {len(manifest['unlisted'])} not in the manifest"
+    )
+    for kind in ("missing", "modified", "unlisted"):
+        lines.extend(f"  {kind}: {episode}" for episode in manifest[kind][:20])
+        if len(manifest[kind]) > 20:
+            lines.append(f"  ... and {len(manifest[kind]) - 20} more {kind}")
+    return "\n".join(lines)

@@ -1,0 +1,26 @@
+"""Write a synthetic ALFRED root (real layout and schema, rendered frames) for tests and demos."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, required=True, help="folder to write the root into")
+    parser.add_argument("--episodes", type=int, required=True, help="number of episodes")
+    parser.add_argument("--seed", type=int, default=0, help="random seed; the same seed writes the same bytes")
+    parser.add_argument("--replay-masks", action="store_true",
+                        help="also write instance_masks/ and augmented_traj_data.json like ALFRED's replay")
+
+
+def run(args: argparse.Namespace) -> int:
+    from alfredfc.synth import generate_root
+
+    summary = generate_root(args.out, args.episodes, args.seed, replay_masks=args.replay_masks)
+    counts: dict[str, int] = {}
+    for episode in summary.episodes:
+        counts[episode.alfred_split] = counts.get(episode.alfred_split, 0) + 1
+    print(f"wrote {len(summary.episodes)} episodes to {summary.root}: "
+          + ", ".join(f"{split} {n}" for split, n in sorted(counts.items())))
+    return 0

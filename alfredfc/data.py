@@ -1,0 +1,168 @@
+"""``FetchCarryDataset``: the samples of one split of a built ALFRED-fc dataset (``OUT/``) as a torch Dataset.
+
+Region arrays are memory-mapped (``np.load(mmap_mode='r')``), so opening a dataset reads only the JSONL files.
+An item carries the instruction text, the target and destination candidates, the first ``context_regions`` regions
+(highest detector score first) of the target frame and of the destination frame, and the labels. For an
+instruction negative the regions are those of ``episode`` and only the instruction comes from elsewhere.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from alfredfc.model.inputs import Regions, SampleBatch, Text
+
+SPLITS = ("train", "val", "test")
+SAMPLE_KEYS = ("sample_id", "episode", "instruction", "target_region", "destination_region", "y_targ", "y_dest", "y")
+PAIR_KEYS = ("pair_index", "episode", "target_regions", "destination_regions")
+
+
+class DatasetError(ValueError):
+    """A dataset file that cannot be read as the documented output format; the message names the file."""
+
+
+@dataclass(frozen=True)
+class RegionArrays:
+    """Numpy regions ``[n, ...]`` with a validity mask (False on padding)."""
+
+    features: np.ndarray
+    geometry: np.ndarray
+    mask: np.ndarray
+
+
+@dataclass(frozen=True)
+class FetchCarryItem:
+    sample_id: str
+    instruction: str
+    target: RegionArrays  # n = 1
+    destination: RegionArrays  # n = 1
+    target_context: RegionArrays  # n = K
+    destination_context: RegionArrays  # n = K
+    y_targ: int
+    y_dest: int
+    y: int
+
+
+def read_jsonl(path: Path, required: tuple[str, ...]) -> list[dict]:
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    records = []
+    with open(path, encoding="utf-8") as f:
+        for number, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError as error:
+                raise DatasetError(f"{path}:{number}: not valid JSON ({error.msg})") from None
+            missing = [key for key in required if key not in record]
+            if missing:
+                raise DatasetError(f"{path}:{number}: missing {', '.join(missing)}")
+            records.append(record)
+    return records
+
+
+def load_region_arrays(root: Path) -> dict[str, np.ndarray]:
+    arrays = {}
+    for name in ("features", "geometry"):
+        path = root / "regions" / f"{name}.npy"
+        if not path.is_file():
+            raise DatasetError(f"{path}: file not found")
+        arrays[name] = np.load(path, mmap_mode="r", allow_pickle=False)
+    features, geometry = arrays["features"], arrays["geometry"]
+    if features.ndim != 2 or geometry.shape != (features.shape[0], 7):
+        raise DatasetError(f"{root / 'regions'}: features {features.shape} and geometry {geometry.shape} "
+                           "are not [R, D] and [R, 7]")
+    return arrays
+
+
+def split_instructions(root: Path, split: str = "train") -> list[str]:
+    """Instruction texts of one split (the tokenizer is trained on the train split's)."""
+    return [s["instruction"] for s in read_jsonl(Path(root) / "samples" / f"{split}.jsonl", SAMPLE_KEYS)]
+
+
+class FetchCarryDataset(Dataset):
+    def __init__(self, root: Path, split: str, context_regions: int):
+        if split not in SPLITS:
+            raise ValueError(f"split {split!r} is not one of {', '.join(SPLITS)}")
+        self.root = Path(root)
+        self.context_regions = context_regions
+        self.arrays = load_region_arrays(self.root)
+        pairs_path = self.root / "pairs.jsonl"
+        self.pairs = {p["episode"]: p for p in read_jsonl(pairs_path, PAIR_KEYS)}
+        samples_path = self.root / "samples" / f"{split}.jsonl"
+        self.samples = read_jsonl(samples_path, SAMPLE_KEYS)
+        rows = self.arrays["features"].shape[0]
+        for number, sample in enumerate(self.samples, 1):
+            pair = self.pairs.get(sample["episode"])
+            if pair is None:
+                raise DatasetError(f"{samples_path}:{number}: episode {sample['episode']!r} not in {pairs_path}")
+            for key, frame in (("target_region", "target_regions"), ("destination_region", "destination_regions")):
+                start, stop = pair[frame]
+                if not (0 <= start <= sample[key] < stop <= rows):
+                    raise DatasetError(f"{samples_path}:{number}: {key} {sample[key]} is outside the pair's "
+                                       f"{frame} [{start}, {stop}) or the {rows} region rows")
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def regions(self, rows: np.ndarray, pad_to: int) -> RegionArrays:
+        features = np.zeros((pad_to, self.arrays["features"].shape[1]), np.float32)
+        geometry = np.zeros((pad_to, 7), np.float32)
+        mask = np.zeros(pad_to, bool)
+        features[: len(rows)] = self.arrays["features"][rows]
+        geometry[: len(rows)] = self.arrays["geometry"][rows]
+        mask[: len(rows)] = True
+        return RegionArrays(features, geometry, mask)
+
+    def frame_context(self, frame_range) -> RegionArrays:
+        start, stop = frame_range
+        return self.regions(np.arange(start, min(stop, start + self.context_regions)), self.context_regions)
+
+    def __getitem__(self, index: int) -> FetchCarryItem:
+        sample = self.samples[index]
+        pair = self.pairs[sample["episode"]]
+        return FetchCarryItem(
+            sample_id=sample["sample_id"],
+            instruction=sample["instruction"],
+            target=self.regions(np.array([sample["target_region"]]), 1),
+            destination=self.regions(np.array([sample["destination_region"]]), 1),
+            target_context=self.frame_context(pair["target_regions"]),
+            destination_context=self.frame_context(pair["destination_regions"]),
+            y_targ=int(sample["y_targ"]),
+            y_dest=int(sample["y_dest"]),
+            y=int(sample["y"]),
+        )
+
+
+def stack_region_arrays(parts: list[RegionArrays]) -> Regions:
+    return Regions(
+        torch.from_numpy(np.stack([p.features for p in parts])),
+        torch.from_numpy(np.stack([p.geometry for p in parts])),
+        torch.from_numpy(np.stack([p.mask for p in parts])),
+    )
+
+
+def collate(items: list[FetchCarryItem], tokenize) -> SampleBatch:
+    """Items -> a SampleBatch; ``tokenize(list of str) -> Text`` pads the batch's instructions."""
+    text: Text = tokenize([item.instruction for item in items])
+
+    def labels(name: str) -> torch.Tensor:
+        return torch.tensor([getattr(item, name) for item in items], dtype=torch.long)
+
+    return SampleBatch(
+        text=text,
+        target=stack_region_arrays([i.target for i in items]),
+        destination=stack_region_arrays([i.destination for i in items]),
+        target_context=stack_region_arrays([i.target_context for i in items]),
+        destination_context=stack_region_arrays([i.destination_context for i in items]),
+        y_targ=labels("y_targ"),
+        y_dest=labels("y_dest"),
+        y=labels("y"),
+    )

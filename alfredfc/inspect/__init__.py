@@ -1,0 +1,1 @@
+"""Looking at a finished ALFRED-fc output: statistics, pictures, re-splitting and validation."""

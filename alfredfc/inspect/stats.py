@@ -1,0 +1,148 @@
+"""``alfredfc stats``: the paper's dataset table and per-split composition, recomputed from the output files.
+
+Everything is counted from pairs.jsonl, samples/*.jsonl and regions/iou.npy, never taken from the manifest's own
+``counts``, so the figures double as a check of the manifest (``validate`` compares the two).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from alfredfc.inspect.contents import SPLITS, Contents, load_region_array
+from alfredfc.inspect.text import TextStats, text_stats
+
+NEGATIVE_KINDS = ("none", "region", "instruction", "both")  # "none" = a positive sample
+FRAMES = ("target", "destination")
+IOU_BIN_EDGES = tuple(round(0.1 * k, 1) for k in range(11))
+ALFRED_SOURCE_SPLITS = ("train", "valid_seen", "valid_unseen")
+
+
+@dataclass(frozen=True)
+class SplitStats:
+    split: str
+    samples: int
+    kinds: dict[str, int]  # negative_kind -> samples ("none" are the positives)
+    image_pairs: int
+    object_types: dict[str, int]  # over the split's image pairs
+    receptacle_types: dict[str, int]
+    mask_methods: dict[str, int]
+    regions_per_image: dict[str, dict[int, int]]  # frame -> {number of regions: images}
+    iou_histograms: dict[str, list[int]]  # frame -> candidates per IOU_BIN_EDGES bin
+
+
+@dataclass(frozen=True)
+class DatasetStats:
+    text: TextStats
+    samples_per_split: dict[str, int]
+    splits: tuple[SplitStats, ...]
+    pairs_without_samples: int
+    shortfalls: object  # as the manifest records them
+
+
+def _sorted_counts(values) -> dict:
+    return dict(sorted(Counter(values).items(), key=lambda item: (-item[1], str(item[0]))))
+
+
+def _split_stats(split: str, samples: tuple[dict, ...], pairs: list[dict], iou: np.ndarray) -> SplitStats:
+    kinds = Counter(row["negative_kind"] for row in samples)
+    regions_per_image, histograms = {}, {}
+    for frame in FRAMES:
+        ranges = [pair[f"{frame}_regions"] for pair in pairs]
+        regions_per_image[frame] = dict(sorted(Counter(stop - start for start, stop in ranges).items()))
+        rows = np.concatenate([np.arange(start, stop) for start, stop in ranges]) if ranges else np.zeros(0, int)
+        histograms[frame] = np.histogram(iou[rows], bins=IOU_BIN_EDGES)[0].tolist()
+    return SplitStats(
+        split=split,
+        samples=len(samples),
+        kinds={kind: kinds.get(kind, 0) for kind in NEGATIVE_KINDS},
+        image_pairs=len(pairs),
+        object_types=_sorted_counts(pair["object_type"] for pair in pairs),
+        receptacle_types=_sorted_counts(pair["receptacle_type"] for pair in pairs),
+        mask_methods=_sorted_counts(pair["mask_method"] for pair in pairs),
+        regions_per_image=regions_per_image,
+        iou_histograms=histograms,
+    )
+
+
+def dataset_stats(contents: Contents, tokenisation: str = "words") -> DatasetStats:
+    """Statistics of a built output; a pair belongs to the split of its episode's samples."""
+    iou = np.asarray(load_region_array(contents.root, "iou"))
+    by_episode = contents.pair_by_episode()
+    splits, used = [], set()
+    for split in SPLITS:
+        episodes = sorted({row["episode"] for row in contents.samples[split]})
+        used.update(episodes)
+        splits.append(_split_stats(split, contents.samples[split], [by_episode[e] for e in episodes], iou))
+    text = text_stats(([i["text"] for i in pair["instructions"]] for pair in contents.pairs), tokenisation)
+    return DatasetStats(
+        text=text,
+        samples_per_split={split: len(contents.samples[split]) for split in SPLITS},
+        splits=tuple(splits),
+        pairs_without_samples=len(by_episode.keys() - used),
+        shortfalls=contents.manifest.get("shortfalls"),
+    )
+
+
+def alfred_root_stats(root: Path, tokenisation: str = "words") -> TextStats:
+    """The text table for the goal instructions (task_desc) of every episode that yields a pick/place pair."""
+    from alfredfc.alfred.walk import walk_episodes
+
+    scans = walk_episodes(Path(root), ALFRED_SOURCE_SPLITS, ("pick_and_place_simple",), False)
+    pairs = (scan.pair for scan in scans if scan.pair is not None)
+    return text_stats(([a.task_desc for a in pair.episode.annotations] for pair in pairs), tokenisation)
+
+
+def stats_to_json(stats: DatasetStats | TextStats) -> dict:
+    return asdict(stats)
+
+
+def format_text_stats(text: TextStats) -> str:
+    return "\n".join([
+        f"image pairs            {text.image_pairs}",
+        f"instructions           {text.instructions}",
+        f"vocabulary size        {text.vocabulary}",
+        f"total words            {text.total_words}",
+        f"words per instruction  {text.mean_words:.2f}",
+        f"(tokenisation: {text.tokenisation})",
+    ])
+
+
+def _format_counts(counts: dict) -> str:
+    return ", ".join(f"{key} {value}" for key, value in counts.items()) or "-"
+
+
+def _format_regions(per_image: dict[int, int]) -> str:
+    images = sum(per_image.values())
+    if not images:
+        return "-"
+    total = sum(count * images_with for count, images_with in per_image.items())
+    return f"min {min(per_image)}, mean {total / images:.1f}, max {max(per_image)} over {images} images"
+
+
+def format_stats(stats: DatasetStats) -> str:
+    lines = [format_text_stats(stats.text)]
+    lines.append("samples                " + " / ".join(f"{s} {n}" for s, n in stats.samples_per_split.items()))
+    lines.append(f"pairs in no split      {stats.pairs_without_samples}")
+    bins = " ".join(f"{low:.1f}" for low in IOU_BIN_EDGES[:-1])
+    for split in stats.splits:
+        positives = split.kinds["none"]
+        lines += [
+            "",
+            f"[{split.split}] {split.samples} samples from {split.image_pairs} image pairs",
+            f"  positives {positives}, negatives {split.samples - positives} "
+            f"(region {split.kinds['region']}, instruction {split.kinds['instruction']}, both {split.kinds['both']})",
+            f"  object types ({len(split.object_types)}): {_format_counts(split.object_types)}",
+            f"  receptacle types ({len(split.receptacle_types)}): {_format_counts(split.receptacle_types)}",
+            f"  mask methods: {_format_counts(split.mask_methods)}",
+        ]
+        for frame in FRAMES:
+            lines.append(f"  {frame} regions per image: {_format_regions(split.regions_per_image[frame])}")
+        lines.append(f"  candidate IoU histogram, bins from {bins}:")
+        for frame in FRAMES:
+            lines.append(f"    {frame:<12} {' '.join(str(n) for n in split.iou_histograms[frame])}")
+    lines += ["", f"shortfalls: {stats.shortfalls if stats.shortfalls else 'none'}"]
+    return "\n".join(lines)

@@ -1,0 +1,363 @@
+"""``alfredfc validate``: every way a finished output can be wrong, listed, instead of stopping at the first.
+
+Each check returns problems as ``"<file>[:line]: what is wrong"`` strings. The checks re-derive what the build
+promises (checksums, schema, labels from IoUs and the recipe's thresholds, IoUs from boxes, balance, disjoint
+splits, no ALFRED-train episode in test, finite features of the right shape, region rows in range) from the files
+alone, so they also catch a hand-edited or truncated copy.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from alfredfc.alfred.records import FRAME_SIZE
+from alfredfc.build.label import box_iou, region_labels
+from alfredfc.build.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id
+from alfredfc.build.write import file_checksums, read_jsonl, read_manifest
+from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, region_path, samples_path
+
+FEATURE_SIZE = 1024
+FEATURE_DTYPES = (np.dtype(np.float16), np.dtype(np.float32))  # when the manifest names none
+MANIFEST_KEYS = ("name", "version", "format_version", "created_by", "recipe", "seed", "source", "detector",
+                 "counts", "shortfalls", "files")
+PAIR_FIELDS = {"pair_index": int, "episode": str, "alfred_split": str, "scene": int, "object_type": str,
+               "receptacle_type": str, "target_image": str, "destination_image": str, "target_box": list,
+               "destination_box": list, "mask_method": str, "target_regions": list, "destination_regions": list,
+               "instructions": list, "images": dict}
+SAMPLE_FIELDS = typing.get_type_hints(Sample)
+# (columns, dtype) of each regions/ array; None = any; features' dtype is checked against the manifest
+REGION_SHAPES = {"features": (FEATURE_SIZE, None), "boxes": (4, np.float32), "geometry": (7, np.float32),
+                 "scores": (None, np.float32), "classes": (None, np.int64), "pair_index": (None, np.int32),
+                 "frame": (None, np.uint8), "iou": (None, np.float32)}
+IOU_TOLERANCE = 1e-4
+CHUNK_ROWS = 65536
+
+
+def _type_ok(value, expected) -> bool:
+    if expected is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if expected is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, expected)
+
+
+def _schema(where: str, row, fields: dict) -> list[str]:
+    if not isinstance(row, dict):
+        return [f"{where}: not a JSON object"]
+    problems = [f"{where}: missing field {name!r}" for name in fields if name not in row]
+    problems += [f"{where}: unexpected field {name!r}" for name in row if name not in fields]
+    problems += [f"{where}: {name!r} should be {expected.__name__}, got {row[name]!r}"
+                 for name, expected in fields.items() if name in row and not _type_ok(row[name], expected)]
+    return problems
+
+
+def check_files(out: Path, manifest: dict) -> list[str]:
+    """Every file the manifest lists exists with its sha256; no file is there that it does not list."""
+    listed = manifest.get("files")
+    if not isinstance(listed, dict):
+        return ["manifest.json: 'files' is missing or not an object"]
+    present = file_checksums(out)
+    problems = []
+    for relative, digest in sorted(listed.items()):
+        if relative not in present:
+            problems.append(f"{relative}: listed in the manifest but missing")
+        elif present[relative] != digest:
+            problems.append(f"{relative}: sha256 differs from the manifest (the file was changed)")
+    problems += [f"{relative}: present but not listed in the manifest" for relative in sorted(present.keys() - listed)]
+    return problems
+
+
+def _load_regions(out: Path, manifest: dict) -> tuple[dict[str, np.ndarray], list[str]]:
+    arrays, problems = {}, []
+    for name in REGION_ARRAYS:
+        relative = region_path(Path(""), name).as_posix()
+        try:
+            arrays[name] = np.load(region_path(out, name), mmap_mode="r", allow_pickle=False)
+        except FileNotFoundError:
+            problems.append(f"{relative}: missing")
+        except (ValueError, OSError) as error:  # truncated, not an .npy, or pickled
+            problems.append(f"{relative}: cannot be read as .npy ({error})")
+    lengths = {name: array.shape[0] if array.ndim else -1 for name, array in arrays.items()}
+    expected_rows = Counter(lengths.values()).most_common(1)[0][0] if lengths else 0
+    feature_dtype = _feature_dtype(manifest)
+    for name, array in list(arrays.items()):
+        relative = region_path(Path(""), name).as_posix()
+        columns, dtype = REGION_SHAPES[name]
+        dtype = np.dtype(feature_dtype) if name == "features" and feature_dtype else dtype
+        shape = (expected_rows,) if columns is None else (expected_rows, columns)
+        if array.shape != shape:
+            problems.append(f"{relative}: shape {array.shape}, expected {shape}")
+            del arrays[name]
+        elif dtype is not None and array.dtype != dtype:
+            problems.append(f"{relative}: dtype {array.dtype}, expected {np.dtype(dtype)}")
+        elif dtype is None and array.dtype not in FEATURE_DTYPES:
+            problems.append(f"{relative}: dtype {array.dtype}, expected one of float16, float32")
+    for name in ("features", "boxes", "geometry", "scores", "iou"):
+        if name in arrays and not _all_finite(arrays[name]):
+            problems.append(f"{region_path(Path(''), name).as_posix()}: holds NaN or infinite values")
+    if "frame" in arrays and not np.isin(arrays["frame"], (0, 1)).all():
+        problems.append("regions/frame.npy: values other than 0 (target) and 1 (destination)")
+    if "iou" in arrays and ((arrays["iou"] < 0) | (arrays["iou"] > 1)).any():
+        problems.append("regions/iou.npy: IoU outside [0, 1]")
+    if "boxes" in arrays:
+        boxes = np.asarray(arrays["boxes"])
+        if ((boxes < 0) | (boxes > FRAME_SIZE)).any() or (boxes[:, 2:] < boxes[:, :2]).any():
+            problems.append(f"regions/boxes.npy: boxes outside the {FRAME_SIZE}x{FRAME_SIZE} frame or with x2<x1/y2<y1")
+    return arrays, problems
+
+
+def _feature_dtype(manifest: dict) -> str | None:
+    detector = manifest.get("detector")
+    return detector.get("feature_dtype") if isinstance(detector, dict) else None
+
+
+def _all_finite(array: np.ndarray) -> bool:
+    return all(np.isfinite(array[start:start + CHUNK_ROWS]).all() for start in range(0, len(array), CHUNK_ROWS))
+
+
+def _range_ok(value) -> bool:
+    return (isinstance(value, list) and len(value) == 2 and all(_type_ok(v, int) for v in value)
+            and 0 <= value[0] <= value[1])
+
+
+def check_pairs(out: Path, pairs: list[dict], arrays: dict[str, np.ndarray]) -> list[str]:
+    """Schema of each pair, its images on disk, and its region ranges against regions/ (rows, frame, IoU)."""
+    problems, covered = [], []
+    rows = len(arrays["pair_index"]) if "pair_index" in arrays else None
+    for line, pair in enumerate(pairs, start=1):
+        where = f"pairs.jsonl:{line}"
+        found = _schema(where, pair, PAIR_FIELDS)
+        problems += found
+        if found:
+            continue
+        if pair["pair_index"] != line - 1:
+            problems.append(f"{where}: pair_index {pair['pair_index']}, expected {line - 1} (line order)")
+        for frame in ("target", "destination"):
+            relative = pair["images"].get(frame)
+            if not isinstance(relative, str) or not (out / relative).is_file():
+                problems.append(f"{where}: {frame} image {relative!r} missing")
+            box = pair[f"{frame}_box"]
+            if len(box) != 4 or not all(_type_ok(v, float) for v in box):
+                problems.append(f"{where}: {frame}_box {box!r} is not 4 numbers")
+                continue
+            span = pair[f"{frame}_regions"]
+            if not _range_ok(span) or (rows is not None and span[1] > rows):
+                problems.append(f"{where}: {frame}_regions {span!r} is not a [start, stop) range within {rows} rows")
+                continue
+            covered.append(tuple(span))
+            problems += _check_region_rows(where, frame, pair, span, arrays)
+        for k, instruction in enumerate(pair["instructions"]):
+            if not (isinstance(instruction, dict) and _type_ok(instruction.get("repeat_idx"), int)
+                    and isinstance(instruction.get("text"), str)):
+                problems.append(f"{where}: instructions[{k}] is not {{'repeat_idx': int, 'text': str}}")
+    episodes = Counter(pair.get("episode") for pair in pairs if isinstance(pair, dict))
+    problems += [f"pairs.jsonl: episode {e!r} has {n} pairs" for e, n in episodes.items() if n > 1]
+    if rows is not None and sorted(covered) != _tiling(sorted(covered), rows):
+        problems.append(f"pairs.jsonl: region ranges overlap or leave rows of regions/ ({rows} rows) unassigned")
+    return problems
+
+
+def _tiling(spans: list[tuple[int, int]], rows: int) -> list[tuple[int, int]]:
+    """``spans`` when they tile [0, rows) exactly, else a value that differs from them."""
+    position = 0
+    for start, stop in spans:
+        if start != position:
+            return []
+        position = stop
+    return spans if position == rows else []
+
+
+def _check_region_rows(where: str, frame: str, pair: dict, span, arrays: dict[str, np.ndarray]) -> list[str]:
+    start, stop = span
+    problems = []
+    code = 0 if frame == "target" else 1
+    if "pair_index" in arrays and (np.asarray(arrays["pair_index"][start:stop]) != pair["pair_index"]).any():
+        problems.append(f"{where}: regions/pair_index.npy rows {start}:{stop} are not all {pair['pair_index']}")
+    if "frame" in arrays and (np.asarray(arrays["frame"][start:stop]) != code).any():
+        problems.append(f"{where}: regions/frame.npy rows {start}:{stop} are not all {code} ({frame})")
+    if "scores" in arrays and (np.diff(np.asarray(arrays["scores"][start:stop])) > 0).any():
+        problems.append(f"{where}: {frame} regions are not in descending score order")
+    if "boxes" in arrays and "iou" in arrays and stop > start:
+        expected = box_iou(np.asarray(arrays["boxes"][start:stop]), np.asarray(pair[f"{frame}_box"]))[:, 0]
+        bad = np.flatnonzero(np.abs(expected - np.asarray(arrays["iou"][start:stop])) > IOU_TOLERANCE)
+        if bad.size:
+            problems.append(f"{where}: regions/iou.npy rows {[start + int(b) for b in bad[:5]]} disagree with the "
+                            f"IoU of regions/boxes.npy and the {frame}_box")
+    return problems
+
+
+def check_samples(contents_pairs: list[dict], samples: dict[str, list[dict]], arrays: dict[str, np.ndarray],
+                  config: SampleConfig) -> list[str]:
+    """Schema, ids, region rows, IoUs and labels of every sample against its pair and the thresholds."""
+    by_episode = {p["episode"]: p for p in contents_pairs if isinstance(p, dict) and "episode" in p}
+    iou = np.asarray(arrays["iou"]) if "iou" in arrays else None
+    problems, seen_ids, seen_triples = [], set(), set()
+    for split in SPLITS:
+        for line, row in enumerate(samples[split], start=1):
+            where = f"samples/{split}.jsonl:{line}"
+            found = _schema(where, row, SAMPLE_FIELDS)
+            problems += found
+            if found:
+                continue
+            problems += _check_sample(where, split, row, by_episode, iou, config)
+            if row["sample_id"] in seen_ids:
+                problems.append(f"{where}: sample_id {row['sample_id']} occurs more than once")
+            seen_ids.add(row["sample_id"])
+            triple = (row["instruction"], row["target_region"], row["destination_region"])
+            if triple in seen_triples:
+                problems.append(f"{where}: the same (instruction, target, destination) as an earlier sample")
+            seen_triples.add(triple)
+    return problems
+
+
+def _check_sample(where: str, split: str, row: dict, by_episode: dict, iou, config: SampleConfig) -> list[str]:
+    problems = []
+    if row["split"] != split:
+        problems.append(f"{where}: split {row['split']!r} in the {split} file")
+    pair, source = by_episode.get(row["episode"]), by_episode.get(row["instruction_episode"])
+    if pair is None or source is None:
+        return problems + [f"{where}: episode or instruction_episode not in pairs.jsonl"]
+    expected_id = sample_id(row["episode"], row["repeat_idx"], row["instruction_episode"], row["target_region"],
+                            row["destination_region"], row["negative_kind"])
+    if row["sample_id"] != expected_id:
+        problems.append(f"{where}: sample_id {row['sample_id']} does not match its content ({expected_id})")
+    texts = {i.get("repeat_idx"): i.get("text") for i in source["instructions"] if isinstance(i, dict)}
+    if texts.get(row["repeat_idx"]) != row["instruction"]:
+        problems.append(f"{where}: instruction is not repeat_idx {row['repeat_idx']} of {row['instruction_episode']}")
+    labels = {}
+    for frame in ("target", "destination"):
+        region, span = row[f"{frame}_region"], pair[f"{frame}_regions"]
+        if not (_range_ok(span) and span[0] <= region < span[1]):
+            problems.append(f"{where}: {frame}_region {region} is outside the pair's {frame} rows {span}")
+            continue
+        if iou is not None and abs(float(iou[region]) - row[f"{frame}_iou"]) > IOU_TOLERANCE:
+            problems.append(f"{where}: {frame}_iou {row[f'{frame}_iou']} but regions/iou.npy row {region} has "
+                            f"{float(iou[region]):.6f}")
+        labels[frame] = int(region_labels(np.array([row[f"{frame}_iou"]]), config.positive_iou,
+                                          config.negative_iou)[0])
+    if len(labels) == 2:
+        problems += _check_labels(where, row, labels, pair, source)
+    return problems
+
+
+def _check_labels(where: str, row: dict, labels: dict[str, int], pair: dict, source: dict) -> list[str]:
+    """What each negative_kind means (see alfredfc.build.samples) against the labels the IoUs give."""
+    kind, own_instruction = row["negative_kind"], row["instruction_episode"] == row["episode"]
+    region_pair = (labels["target"], labels["destination"])
+    if kind in ("none", "instruction"):
+        expected_regions, expected_y = {(1, 1)}, {(1, 1)} if kind == "none" else {(0, 0)}
+    elif kind in ("region", "both"):
+        expected_regions = {(0, 1), (1, 0)}
+        expected_y = {region_pair} if kind == "region" else {(0, 0)}
+    else:
+        return [f"{where}: negative_kind {kind!r} is not one of none, region, instruction, both"]
+    problems = []
+    if region_pair not in expected_regions:
+        problems.append(f"{where}: a {kind!r} sample whose IoUs give region labels {region_pair}")
+    if (row["y_targ"], row["y_dest"]) not in expected_y or row["y"] != int(row["y_targ"] and row["y_dest"]):
+        problems.append(f"{where}: labels y_targ={row['y_targ']} y_dest={row['y_dest']} y={row['y']} do not fit "
+                        f"a {kind!r} sample with IoUs {row['target_iou']:.3f}, {row['destination_iou']:.3f}")
+    if own_instruction != (kind in ("none", "region")):
+        problems.append(f"{where}: a {kind!r} sample with instruction_episode {row['instruction_episode']}")
+    if not own_instruction and (source["object_type"] == pair["object_type"]
+                                or source["receptacle_type"] == pair["receptacle_type"]):
+        problems.append(f"{where}: the swapped instruction's episode shares the object or receptacle type")
+    return problems
+
+
+def check_splits(pairs: list[dict], samples: dict[str, list[dict]], manifest: dict,
+                 config: SampleConfig) -> list[str]:
+    """Balance per split, episodes (and scenes when grouped by scene) in one split only, no ALFRED train in test."""
+    by_episode = {p["episode"]: p for p in pairs if isinstance(p, dict) and "episode" in p}
+    problems, owner, scene_owner = [], {}, {}
+    group_by = (manifest.get("recipe") or {}).get("split", {}).get("group_by", "episode")
+    for split in SPLITS:
+        rows = [r for r in samples[split] if isinstance(r, dict) and "y" in r and "episode" in r]
+        positives = sum(1 for r in rows if r["y"] == 1)
+        if len(rows) - positives != round(positives * config.balance_ratio):
+            problems.append(f"samples/{split}.jsonl: {positives} positives and {len(rows) - positives} negatives, "
+                            f"not {config.balance_ratio:g} negatives per positive")
+        for r in rows:
+            for episode in {r["episode"], r.get("instruction_episode")} - {None}:
+                if owner.setdefault(episode, split) != split:
+                    problems.append(f"samples/{split}.jsonl: episode {episode} is also in {owner[episode]}")
+                    owner[episode] = split  # report each crossing once
+                pair = by_episode.get(episode)
+                if pair is None:
+                    continue
+                if split == "test" and pair["alfred_split"] == "train":
+                    problems.append(f"samples/test.jsonl: episode {episode} comes from ALFRED train")
+                if group_by == "scene" and scene_owner.setdefault(pair["scene"], split) != split:
+                    problems.append(f"samples/{split}.jsonl: scene {pair['scene']} is also in "
+                                    f"{scene_owner[pair['scene']]}")
+                    scene_owner[pair["scene"]] = split
+    problems += _check_counts(manifest, samples)
+    return sorted(set(problems), key=problems.index)
+
+
+def _check_counts(manifest: dict, samples: dict[str, list[dict]]) -> list[str]:
+    """The manifest's per-split counts (samples, positives, negatives, per negative kind) against the files."""
+    counts = manifest.get("counts")
+    if not isinstance(counts, dict):
+        return ["manifest.json: 'counts' is missing or not an object"]
+    problems = []
+    for split in SPLITS:
+        rows = [r for r in samples[split] if isinstance(r, dict)]
+        kinds = Counter(r.get("negative_kind") for r in rows)
+        positives = sum(1 for r in rows if r.get("y") == 1)
+        actual = {"samples": len(rows), "positives": positives, "negatives": len(rows) - positives,
+                  **{f"negative_{kind}": kinds.get(kind, 0) for kind in NEGATIVE_KINDS}}
+        recorded = counts.get(split)
+        if not isinstance(recorded, dict) or "samples" not in recorded:
+            problems.append(f"manifest.json: counts[{split!r}] is not an object with 'samples'")
+            continue
+        problems += [f"manifest.json: counts[{split!r}][{key!r}] is {recorded[key]!r}, the file has {value}"
+                     for key, value in actual.items() if key in recorded and recorded[key] != value]
+    return problems
+
+
+def validate_dataset(out: Path) -> list[str]:
+    """Every problem found in ``out``; an empty list means the output is sound."""
+    out = Path(out)
+    try:
+        manifest = read_manifest(out)
+    except (FileNotFoundError, ValueError) as error:
+        return [f"manifest.json: {error}"]
+    problems = [f"manifest.json: missing key {key!r}" for key in MANIFEST_KEYS if key not in manifest]
+    problems += check_files(out, manifest)
+    try:
+        config = SampleConfig.from_recipe((manifest.get("recipe") or {}).get("samples", {}))
+    except (TypeError, ValueError) as error:
+        return problems + [f"manifest.json: recipe [samples] is not usable ({error})"]
+    tables = {}
+    for relative in ["pairs.jsonl"] + [samples_path(Path(""), split).as_posix() for split in SPLITS]:
+        try:
+            tables[relative] = read_jsonl(out / relative)
+        except FileNotFoundError:
+            problems.append(f"{relative}: missing")
+        except (ValueError, UnicodeDecodeError) as error:
+            problems.append(f"{relative}: {error}")
+    if len(tables) < 1 + len(SPLITS):
+        return problems
+    arrays, found = _load_regions(out, manifest)
+    problems += found
+    pairs = tables["pairs.jsonl"]
+    samples = {split: tables[samples_path(Path(""), split).as_posix()] for split in SPLITS}
+    problems += check_pairs(out, pairs, arrays)
+    problems += check_samples(pairs, samples, arrays, config)
+    problems += check_splits(pairs, samples, manifest, config)
+    return problems
+
+
+def summary(out: Path) -> str:
+    """The one line ``validate`` prints for a clean output."""
+    counts = {split: len(read_jsonl(samples_path(Path(out), split))) for split in SPLITS}
+    pairs = len(read_jsonl(Path(out) / "pairs.jsonl"))
+    rows = len(np.load(region_path(Path(out), "iou"), mmap_mode="r", allow_pickle=False))
+    return (f"{out}: valid: {pairs} pairs, {rows} regions, samples "
+            + " / ".join(f"{split} {n}" for split, n in counts.items()))

@@ -1,0 +1,62 @@
+"""WordPiece as in BERT (HF ``tokenizers``): a given vocab.txt, or one trained on the train split's instructions.
+
+Either way the vocabulary is copied beside the checkpoint and its sha256 goes into the run's config, so evaluation
+tokenises exactly as training did.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import torch
+from tokenizers import BertWordPieceTokenizer
+
+from alfredfc.model.inputs import Text
+
+SPECIAL_TOKENS = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]  # [PAD] first: id 0 is the padding id
+VOCAB_FILE = "vocab.txt"
+
+
+def sha256_of(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def load_tokenizer(vocab_path: Path, max_tokens: int, lowercase: bool = True,
+                   expected_sha256: str | None = None) -> BertWordPieceTokenizer:
+    """The tokenizer of ``vocab_path``, truncating to ``max_tokens`` ([CLS] and [SEP] included)."""
+    vocab_path = Path(vocab_path)
+    if not vocab_path.is_file():
+        raise FileNotFoundError(f"{vocab_path}: WordPiece vocabulary not found")
+    if expected_sha256 is not None and sha256_of(vocab_path) != expected_sha256:
+        raise ValueError(f"{vocab_path}: sha256 differs from the one stored with the checkpoint")
+    first = vocab_path.read_text(encoding="utf-8").split("\n", 1)[0].strip()
+    if first != "[PAD]":
+        raise ValueError(f"{vocab_path}: first entry must be [PAD] (the padding id 0), found {first!r}")
+    tokenizer = BertWordPieceTokenizer(str(vocab_path), lowercase=lowercase)
+    tokenizer.enable_truncation(max_length=max_tokens)
+    tokenizer.enable_padding(pad_id=0, pad_token="[PAD]")
+    return tokenizer
+
+
+def prepare_vocabulary(out_dir: Path, instructions: list[str], vocab: Path | None, vocab_size: int,
+                       lowercase: bool = True) -> Path:
+    """Write ``out_dir/vocab.txt``: a copy of ``vocab`` if given, else trained on ``instructions``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / VOCAB_FILE
+    if vocab is not None:
+        shutil.copyfile(vocab, target)
+        return target
+    trainer = BertWordPieceTokenizer(lowercase=lowercase)
+    trainer.train_from_iterator(instructions, vocab_size=vocab_size, min_frequency=1,
+                                special_tokens=SPECIAL_TOKENS, show_progress=False)
+    trainer.save_model(str(out_dir))
+    return target
+
+
+def encode(tokenizer: BertWordPieceTokenizer, instructions: list[str]) -> Text:
+    encodings = tokenizer.encode_batch(instructions)
+    ids = torch.tensor([e.ids for e in encodings], dtype=torch.long)
+    mask = torch.tensor([e.attention_mask for e in encodings], dtype=torch.bool)
+    return Text(ids, mask)

@@ -1,0 +1,205 @@
+"""Turn an EpisodePlan into ALFRED's action sequence, its frames and its traj_data.json content.
+
+Frame counts per low action follow the real files: MoveAhead owns 2 frames, rotations and looks 11,
+OpenObject/CloseObject 4, PickupObject/PutObject 15 (5 before the action, 10 after).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import numpy as np
+
+from alfredfc.synth import language
+from alfredfc.synth.catalog import RECEPTACLE_BY_TYPE
+from alfredfc.synth.layout import CANVAS_W, FRAME, VIEW_X, EpisodePlan, Placed
+from alfredfc.synth.render import paint_room, paint_things
+
+NAV_ACTIONS = (  # (api action, discrete action, frames owned)
+    ("MoveAhead", "MoveAhead_25", 2),
+    ("MoveAhead", "MoveAhead_25", 2),
+    ("RotateLeft", "RotateLeft_90", 11),
+    ("RotateRight", "RotateRight_90", 11),
+    ("LookDown", "LookDown_15", 11),
+    ("LookUp", "LookUp_15", 11),
+)
+
+
+@dataclass(frozen=True)
+class Shot:
+    """One distinct frame: a state of a location's canvas, the crop seen, and whether the agent holds the target."""
+
+    state: str  # 'pick_before', 'pick_after', 'put_closed', 'put_open', 'put_placed'
+    crop_x: int
+    held: bool
+
+
+@dataclass(frozen=True)
+class LowAction:
+    api_action: dict
+    discrete_action: str
+    high_idx: int
+    shots: tuple[Shot, ...]  # one per owned frame
+    acts_on: Placed | None = None  # the thing whose pixels in the first frame form the interaction mask
+
+
+def low_actions(rng: np.random.Generator, plan: EpisodePlan) -> list[LowAction]:
+    target, dest = plan.target, plan.put.main
+    openable = RECEPTACLE_BY_TYPE[dest.type_name].openable
+    before_put = "put_open" if openable else "put_closed"
+    actions = _navigation(rng, 0, ["pick_before"], held=False)
+    actions.append(LowAction({"action": "PickupObject", "objectId": target.object_id}, "PickupObject", 1,
+                             _block("pick_before", False, 5) + _block("pick_after", True, 10), target))
+    actions += _navigation(rng, 2, ["pick_after", "put_closed"], held=True)
+    if openable:
+        actions.append(LowAction({"action": "OpenObject", "objectId": dest.object_id}, "OpenObject", 3,
+                                 _block("put_closed", True, 2) + _block("put_open", True, 2), dest))
+    put_api = {"action": "PutObject", "forceAction": True, "objectId": target.object_id, "placeStationary": True,
+               "receptacleObjectId": dest.object_id}
+    actions.append(LowAction(put_api, "PutObject", 3, _block(before_put, True, 5) + _block("put_placed", False, 10),
+                             dest))
+    if openable:
+        actions.append(LowAction({"action": "CloseObject", "objectId": dest.object_id}, "CloseObject", 3,
+                                 _block("put_placed", False, 2) + _block("put_closed", False, 2), dest))
+    return actions
+
+
+def _block(state: str, held: bool, count: int) -> tuple[Shot, ...]:
+    return (Shot(state, VIEW_X, held),) * count
+
+
+def _navigation(rng, high_idx: int, states: list[str], held: bool) -> list[LowAction]:
+    """2-5 navigation actions; the last one arrives at the interaction view of the last state's location."""
+    count = int(rng.integers(2, 6))
+    actions = []
+    for k in range(count):
+        api, discrete, frames = NAV_ACTIONS[int(rng.integers(len(NAV_ACTIONS)))]
+        if high_idx == 0 and k == 0:
+            api, discrete, frames = NAV_ACTIONS[4]  # ALFRED's trajectories mostly start by looking down
+        state = states[min(k * len(states) // count, len(states) - 1)] if k < count - 1 else states[-1]
+        crop = VIEW_X if k == count - 1 else int(rng.integers(0, CANVAS_W - FRAME + 1))
+        api_action = {"action": api, "forceAction": True}
+        if api == "MoveAhead":
+            api_action["moveMagnitude"] = 0.25
+        actions.append(LowAction(api_action, discrete, high_idx, (Shot(state, crop, held),) * frames))
+    return actions
+
+
+class FrameRenderer:
+    """Renders the shots of one episode: RGB uint8 [300, 300, 3] and int32 labels, each canvas state once."""
+
+    def __init__(self, plan: EpisodePlan):
+        self.plan = plan
+        self._canvas = lru_cache(maxsize=None)(self._render_canvas)
+
+    def shot(self, shot: Shot) -> tuple[np.ndarray, np.ndarray]:
+        image, labels = self._canvas(shot.state)
+        image = image[:, shot.crop_x:shot.crop_x + FRAME].copy()
+        labels = labels[:, shot.crop_x:shot.crop_x + FRAME].copy()
+        if shot.held:
+            held = replace(self.plan.target.thing, box=self.plan.held_box)
+            paint_things(image, labels, [held])
+        return np.clip(image, 0, 255).astype(np.uint8), labels
+
+    def _render_canvas(self, state: str) -> tuple[np.ndarray, np.ndarray]:
+        plan = self.plan
+        image, labels = paint_room(plan.room, FRAME, CANVAS_W)
+        if state.startswith("pick"):
+            objects = plan.pick.objects + ((plan.target,) if state == "pick_before" else ())
+            things = [p.thing for p in plan.pick.furniture + objects]
+        else:
+            is_open = state in ("put_open", "put_placed") and RECEPTACLE_BY_TYPE[plan.put.main.type_name].openable
+            furniture = [replace(p.thing, is_open=is_open) if p is plan.put.main else p.thing
+                         for p in plan.put.furniture]
+            objects = plan.put.objects + ((plan.placed,) if state == "put_placed" else ())
+            things = furniture + [p.thing for p in objects]
+        paint_things(image, labels, things)
+        return image, labels
+
+
+def encode_rle(mask: np.ndarray) -> list[list[int]]:
+    """ALFRED's run-length form of a boolean mask: [[start, length], ...] over the row-major flat frame."""
+    flat = np.concatenate([[0], mask.reshape(-1).astype(np.int8), [0]])
+    changes = np.flatnonzero(np.diff(flat))
+    starts, ends = changes[0::2], changes[1::2]
+    return [[int(s), int(e - s)] for s, e in zip(starts, ends)]
+
+
+def interaction_args(mask: np.ndarray) -> dict:
+    """``discrete_action.args`` of an interaction: bbox with ALFRED's one-row-lower y, mask, a point on the mask."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    bbox = [int(cols[0]), int(rows[0]) + 1, int(cols[-1]), int(rows[-1]) + 1]
+    ys, xs = np.nonzero(mask)
+    centre = ((rows[0] + rows[-1]) / 2, (cols[0] + cols[-1]) / 2)
+    nearest = int(np.argmin((ys - centre[0]) ** 2 + (xs - centre[1]) ** 2))
+    return {"bbox": bbox, "mask": encode_rle(mask), "point": [int(xs[nearest]), int(ys[nearest])]}
+
+
+def traj_data(rng: np.random.Generator, plan: EpisodePlan, actions: list[LowAction], masks: dict[int, np.ndarray],
+              task_id: str) -> dict:
+    """The traj_data.json content, with the key structure and value types of ALFRED's files."""
+    target, source, dest = plan.target, plan.pick.main, plan.put.main
+    base_type = target.type_name.removesuffix("Sliced")
+    images, low = [], []
+    for index, action in enumerate(actions):
+        images += [{"high_idx": action.high_idx, "image_name": f"{len(images) + k:09d}.png", "low_idx": index}
+                   for k in range(len(action.shots))]
+        args = interaction_args(masks[index]) if index in masks else {}
+        low.append({"api_action": action.api_action, "discrete_action": {"action": action.discrete_action,
+                                                                          "args": args},
+                    "high_idx": action.high_idx})
+    target_coords = [base_type, _coordinates(target)]
+    high = [
+        _goto(0, source, plan.pick.grid),
+        {"discrete_action": {"action": "PickupObject", "args": [base_type.lower()]}, "high_idx": 1,
+         "planner_action": {"action": "PickupObject", "coordinateObjectId": target_coords,
+                            "coordinateReceptacleObjectId": [source.type_name, _coordinates(source)],
+                            "forceVisible": True, "objectId": target.object_id}},
+        _goto(2, dest, plan.put.grid),
+        {"discrete_action": {"action": "PutObject", "args": [base_type.lower(), dest.type_name.lower()]},
+         "high_idx": 3,
+         "planner_action": {"action": "PutObject", "coordinateObjectId": target_coords,
+                            "coordinateReceptacleObjectId": [dest.type_name, _coordinates(dest)],
+                            "forceVisible": True, "objectId": target.object_id,
+                            "receptacleObjectId": dest.object_id}},
+        {"discrete_action": {"action": "NoOp", "args": []}, "high_idx": 4,
+         "planner_action": {"action": "End", "value": 1}},
+    ]
+    x, y, z, rotation = plan.agent_start
+    movable = plan.pick.objects + plan.put.objects + (target,)
+    poses = [_pose(rng, p) for p in sorted(movable, key=lambda p: p.object_id)]
+    return {
+        "images": images,
+        "pddl_params": {"mrecep_target": "", "object_sliced": plan.sliced, "object_target": base_type,
+                        "parent_target": dest.type_name, "toggle_target": ""},
+        "plan": {"high_pddl": high, "low_actions": low},
+        "scene": {"dirty_and_empty": False, "floor_plan": f"FloorPlan{plan.scene_num}",
+                  "init_action": {"action": "TeleportFull", "horizon": 30, "rotateOnTeleport": True,
+                                  "rotation": rotation, "x": x, "y": y, "z": z},
+                  "object_poses": poses, "object_toggles": [], "random_seed": plan.random_seed,
+                  "scene_num": plan.scene_num},
+        "task_id": task_id,
+        "task_type": "pick_and_place_simple",
+        "turk_annotations": {"anns": language.annotations(rng, plan)},
+    }
+
+
+def _goto(high_idx: int, to: Placed, grid: tuple[int, int, int, int]) -> dict:
+    return {"discrete_action": {"action": "GotoLocation", "args": [to.type_name.lower()]}, "high_idx": high_idx,
+            "planner_action": {"action": "GotoLocation", "location": "loc|{}|{}|{}|{}".format(*grid)}}
+
+
+def _coordinates(placed: Placed) -> list[float]:
+    """ALFRED's coordinate form of a position: [4x, 4x, 4z, 4z, 4y, 4y]."""
+    x, y, z = (float(v * 4.0) for v in placed.world)
+    return [x, x, z, z, y, y]
+
+
+def _pose(rng: np.random.Generator, placed: Placed) -> dict:
+    base_type = placed.object_id.split("|")[0]
+    name = f"{base_type}_{int(rng.integers(16**8)):08x}"
+    x, y, z = (float(v) for v in placed.world)
+    return {"objectName": name, "position": {"x": x, "y": y, "z": z},
+            "rotation": {"x": 0.0, "y": float(rng.choice([0.0, 90.0, 180.0, 270.0])), "z": 0.0}}

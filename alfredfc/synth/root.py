@@ -1,0 +1,210 @@
+"""Write a synthetic ALFRED root in the full-download layout, deterministic for a seed.
+
+``DIR/full_2.1.0/<split>/<task_dir>/<trial_dir>/{traj_data.json, raw_images/%09d.jpg}`` plus ``DIR/splits/oct21.json``;
+with replay masks also ``instance_masks/%09d.png`` (600x600) and ``augmented_traj_data.json``, as ALFRED's
+gen/scripts/augment_trajectories.py writes them. Every file depends only on (seed, episode index), never on time.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from alfredfc.alfred.records import Box
+from alfredfc.alfred.rle import mask_box
+from alfredfc.synth import catalog
+from alfredfc.synth.episode import FrameRenderer, Shot, low_actions, traj_data
+from alfredfc.synth.layout import Fact, plan_episode
+
+DEFAULT_SPLITS = {"train": 0.7, "valid_seen": 0.15, "valid_unseen": 0.15}
+TRAILING_COPIES = 10  # unlisted copies of the final frame in the full download
+JPEG_QUALITY = 90
+INSTANCE_SCALE = 2  # instance masks are 600x600, nearest-neighbour twice the 300x300 frame
+
+
+@dataclass(frozen=True)
+class SynthEpisode:
+    """What was generated for one episode: where it is and what a reader must find in it."""
+
+    episode_id: str  # '<split>/<task_dir>/<trial_dir>'
+    alfred_split: str
+    traj_path: Path
+    object_type: str  # of the picked objectId ('AppleSliced' for a slice)
+    receptacle_type: str
+    target_image: str  # raw_images file of the before-grasp frame
+    destination_image: str  # raw_images file of the after-place frame
+    target_box: Box  # from the PickupObject mask, x2/y2 exclusive
+    destination_box: Box  # from the PutObject mask
+    facts: tuple[Fact, ...]  # what the instructions may say about the scene
+
+
+@dataclass(frozen=True)
+class SynthSummary:
+    root: Path
+    seed: int
+    episodes: tuple[SynthEpisode, ...]  # in generation order
+
+
+def generate_root(out: Path, episodes: int, seed: int, replay_masks: bool = False,
+                  splits: dict[str, float] | None = None) -> SynthSummary:
+    """Write ``episodes`` synthetic pick_and_place_simple episodes under ``out`` (which must not hold a root)."""
+    out = Path(out)
+    fractions = dict(DEFAULT_SPLITS if splits is None else splits)
+    unknown = sorted(set(fractions) - set(DEFAULT_SPLITS))
+    if unknown or any(v < 0 for v in fractions.values()) or sum(fractions.values()) <= 0:
+        raise ValueError(f"splits must give non-negative fractions of {sorted(DEFAULT_SPLITS)}, got {fractions}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes}")
+    if (out / "full_2.1.0").exists():
+        raise FileExistsError(f"{out / 'full_2.1.0'}: already exists; synth writes into an empty folder")
+    split_names = _assign_splits(episodes, fractions, np.random.default_rng([seed, 0]))
+    scenes = _assign_scenes(split_names, np.random.default_rng([seed, 1]))
+    trial_ids = _trial_ids(episodes, np.random.default_rng([seed, 2]))
+    written = [
+        _write_episode(out, split_names[i], scenes[i], trial_ids[i], np.random.default_rng([seed, 3, i]), replay_masks)
+        for i in range(episodes)
+    ]
+    split_file = {name: [] for name in DEFAULT_SPLITS}
+    for episode in sorted(written, key=lambda e: e.episode_id):
+        split, task_dir, trial = episode.episode_id.split("/")
+        split_file[split] += [{"repeat_idx": k, "task": f"{task_dir}/{trial}"} for k in range(3)]
+    _write_json(out / "splits" / "oct21.json", split_file)
+    return SynthSummary(out, seed, tuple(written))
+
+
+def _assign_splits(episodes: int, fractions: dict[str, float], rng: np.random.Generator) -> list[str]:
+    """Counts by largest remainder, at least one episode per split with a positive fraction when possible."""
+    names = [n for n in DEFAULT_SPLITS if fractions.get(n, 0) > 0]
+    total = sum(fractions[n] for n in names)
+    exact = [episodes * fractions[n] / total for n in names]
+    counts = [int(e) for e in exact]
+    for k in sorted(range(len(names)), key=lambda k: counts[k] - exact[k])[: episodes - sum(counts)]:
+        counts[k] += 1
+    for k in range(len(names)):
+        while counts[k] == 0 and max(counts) > 1:
+            counts[int(np.argmax(counts))] -= 1
+            counts[k] += 1
+    assigned = [n for n, c in zip(names, counts) for _ in range(c)]
+    return [assigned[i] for i in rng.permutation(episodes)]
+
+
+def _assign_scenes(split_names: list[str], rng: np.random.Generator) -> list[int]:
+    """valid_unseen only in ALFRED's unseen scenes; valid_seen in scenes that train also uses."""
+    seen = [s for room in "kltb" for s in catalog.ROOM_SCENES[room] if s not in catalog.UNSEEN_SCENES]
+    scenes = [0] * len(split_names)
+    for i, split in enumerate(split_names):
+        if split == "train":
+            scenes[i] = int(seen[rng.integers(len(seen))])
+        elif split == "valid_unseen":
+            scenes[i] = int(catalog.UNSEEN_SCENES[rng.integers(len(catalog.UNSEEN_SCENES))])
+    train_scenes = sorted({scenes[i] for i, s in enumerate(split_names) if s == "train"}) or seen
+    for i, split in enumerate(split_names):
+        if split == "valid_seen":
+            scenes[i] = int(train_scenes[rng.integers(len(train_scenes))])
+    return scenes
+
+
+def _trial_ids(count: int, rng: np.random.Generator) -> list[str]:
+    ids: list[str] = []
+    while len(ids) < count:
+        month, day = int(rng.integers(9, 10)), int(rng.integers(3, 10))
+        trial = (f"trial_T2019{month:02d}{day:02d}_{int(rng.integers(24)):02d}{int(rng.integers(60)):02d}"
+                 f"{int(rng.integers(60)):02d}_{int(rng.integers(10**6)):06d}")
+        if trial not in ids:
+            ids.append(trial)
+    return ids
+
+
+def _write_episode(out: Path, split: str, scene: int, trial: str, rng: np.random.Generator,
+                   replay_masks: bool) -> SynthEpisode:
+    plan = plan_episode(rng, scene)
+    actions = low_actions(rng, plan)
+    renderer = FrameRenderer(plan)
+    masks = {}
+    for index, action in enumerate(actions):
+        if action.acts_on is not None:
+            _, labels = renderer.shot(action.shots[0])
+            masks[index] = labels == action.acts_on.thing.label
+    data = traj_data(rng, plan, actions, masks, trial)
+    task_dir = f"pick_and_place_simple-{plan.target.type_name}-None-{plan.put.main.type_name}-{scene}"
+    episode_dir = out / "full_2.1.0" / split / task_dir / trial
+    shots = [shot for action in actions for shot in action.shots]
+    shots += [shots[-1]] * TRAILING_COPIES
+    _write_frames(episode_dir / "raw_images", shots, renderer, ".jpg")
+    _write_json(episode_dir / "traj_data.json", data)
+    if replay_masks:
+        colours = _instance_colours(plan, rng)
+        _write_frames(episode_dir / "instance_masks", shots, renderer, ".png", colours)
+        augmented = json.loads(json.dumps(data))
+        augmented["scene"]["color_to_object_type"] = {
+            str(colours[p.thing.label]): {"objectID": p.object_id, "objectType": p.type_name}
+            for p in sorted(_all_things(plan), key=lambda p: p.thing.label)
+        }
+        _write_json(episode_dir / "augmented_traj_data.json", augmented)
+    pickup = next(i for i, a in enumerate(actions) if a.discrete_action == "PickupObject")
+    put = next(i for i, a in enumerate(actions) if a.discrete_action == "PutObject")
+    first_frames = np.cumsum([0] + [len(a.shots) for a in actions])
+    return SynthEpisode(
+        episode_id=f"{split}/{task_dir}/{trial}",
+        alfred_split=split,
+        traj_path=episode_dir / "traj_data.json",
+        object_type=plan.target.type_name,
+        receptacle_type=plan.put.main.type_name,
+        target_image=f"{first_frames[pickup]:09d}.jpg",
+        destination_image=f"{first_frames[put + 1] - 1:09d}.jpg",
+        target_box=mask_box(masks[pickup]),
+        destination_box=mask_box(masks[put]),
+        facts=plan.facts,
+    )
+
+
+def _all_things(plan):
+    """Every labelled thing of the episode, each once (the target and its placed copy share a label)."""
+    return plan.pick.furniture + plan.pick.objects + plan.put.furniture + plan.put.objects + (plan.target,)
+
+
+def _instance_colours(plan, rng: np.random.Generator) -> dict[int, tuple[int, int, int]]:
+    """A distinct (r, g, b) per label; the wall and floor get colours that color_to_object_type does not list."""
+    labels = [0, 1] + [p.thing.label for p in _all_things(plan)]
+    colours: dict[int, tuple[int, int, int]] = {}
+    used = set()
+    for label in labels:
+        colour = tuple(int(v) for v in rng.integers(0, 256, 3))
+        while colour in used:
+            colour = tuple(int(v) for v in rng.integers(0, 256, 3))
+        used.add(colour)
+        colours[label] = colour
+    return colours
+
+
+def _write_frames(directory: Path, shots: list[Shot], renderer: FrameRenderer, suffix: str,
+                  colours: dict[int, tuple[int, int, int]] | None = None) -> None:
+    """One file per listed frame (plus the trailing copies); each distinct shot is encoded once."""
+    directory.mkdir(parents=True, exist_ok=True)
+    encoded: dict[Shot, bytes] = {}
+    for index, shot in enumerate(shots):
+        if shot not in encoded:
+            image, labels = renderer.shot(shot)
+            if colours is None:
+                ok, data = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
+                                        [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+            else:  # ALFRED writes the RGB instance frame with cv2 unswapped: cv2.imread gives back (r, g, b)
+                palette = np.zeros((max(colours) + 1, 3), np.uint8)
+                for label, colour in colours.items():
+                    palette[label] = colour
+                big = np.repeat(np.repeat(labels, INSTANCE_SCALE, axis=0), INSTANCE_SCALE, axis=1)
+                ok, data = cv2.imencode(".png", palette[big])
+            if not ok:
+                raise RuntimeError(f"{directory}: cv2 could not encode frame {index}")
+            encoded[shot] = data.tobytes()
+        (directory / f"{index:09d}{suffix}").write_bytes(encoded[shot])
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, sort_keys=True, indent=4))
+

@@ -1,0 +1,340 @@
+"""The training app: ``main(argv)`` trains one model kind for one or more seeds on a built ALFRED-fc dataset.
+
+Per seed, ``RUN/seed-<s>/`` holds ``config.json`` (the effective recipe, dataset and vocabulary checksums),
+``vocab.txt``, ``last.pt`` (model, optimiser, step, RNG, history: what a resume needs), ``best.pt`` (the model
+state at the best validation accuracy), ``metrics.json`` and ``curve.png``. ``RUN/summary.json`` has the test
+accuracy over seeds as mean +- std (sample std), as in the paper's Table I. Checkpoints are plain state dicts,
+loaded with ``torch.load(weights_only=True)``. Accuracy is on y = y_targ AND y_dest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import sys
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader
+from tqdm import tqdm
+
+from alfredfc.data import FetchCarryDataset, collate, split_instructions
+from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters
+from alfredfc.model.tokenizer import encode, load_tokenizer, prepare_vocabulary, sha256_of
+from alfredfc.paths import RECIPES_DIR
+from alfredfc.recipe import apply_overrides, load_recipe, parse_value
+
+DEFAULT_TRAIN_RECIPE = RECIPES_DIR / "shefu.toml"
+# CLI flag -> recipe key it overrides
+FLAG_KEYS = {
+    "hidden": "model.hidden", "layers": "model.layers", "heads": "model.heads", "dropout": "model.dropout",
+    "context_regions": "model.context_regions", "max_tokens": "model.max_tokens", "context": "model.context",
+    "steps": "train.steps", "eval_every": "train.eval_every", "batch_size": "train.batch_size", "lr": "train.lr",
+    "vocab": "tokenizer.vocab", "vocab_size": "tokenizer.vocab_size",
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: str
+    kind: str
+    seed: int
+    shuffle_labels: bool  # the control: train labels permuted across samples, evaluation labels untouched
+    recipe: dict  # effective recipe: [model], [train], [tokenizer]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="alfredfc train", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return parser
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("data", type=Path, help="a built ALFRED-fc dataset (OUT/)")
+    parser.add_argument("--run-dir", type=Path, help="where checkpoints and metrics go (default: runs/<model>)")
+    parser.add_argument("--model", choices=MODEL_KINDS, default="shefu")
+    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--seeds", type=int, default=1, help="number of seeds (seed, seed+1, ...)")
+    parser.add_argument("--recipe", type=Path, default=DEFAULT_TRAIN_RECIPE)
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="override any recipe key (TOML value)")
+    for flag, key in FLAG_KEYS.items():
+        parser.add_argument(f"--{flag.replace('_', '-')}", dest=flag, default=None,
+                            help=f"overrides {key}")
+    parser.add_argument("--shuffle-labels", action="store_true", help="label-shuffled control run")
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="AMP (bfloat16) on cuda")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+
+
+def effective_recipe(args: argparse.Namespace) -> dict:
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set {item!r}: expected SECTION.KEY=VALUE")
+        overrides[key] = parse_value(value)
+    for flag, key in FLAG_KEYS.items():
+        value = getattr(args, flag)
+        if value is not None:
+            overrides[key] = value if flag in ("vocab", "context") else parse_value(value)
+    return apply_overrides(load_recipe(args.recipe), overrides)
+
+
+def make_tokenize(tokenizer):
+    return partial(encode, tokenizer)
+
+
+def loader(dataset, tokenizer, batch_size: int) -> DataLoader:
+    return DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=partial(collate, tokenize=make_tokenize(tokenizer)))
+
+
+def autocast(device: torch.device):
+    return torch.autocast("cuda", dtype=torch.bfloat16, enabled=device.type == "cuda")
+
+
+@torch.no_grad()
+def evaluate(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> dict:
+    """Accuracy on y and mean loss over a split (the model is left in eval mode)."""
+    model.eval()
+    correct, loss_sum, count = 0, 0.0, 0
+    for batch in loader(dataset, tokenizer, batch_size):
+        batch = batch.to(device)
+        with autocast(device):
+            outputs = compute_outputs(model, batch)
+        correct += int((outputs.y_hat == batch.y).sum())
+        loss_sum += float(outputs.loss) * len(batch.y)
+        count += len(batch.y)
+    return {"accuracy": correct / count, "loss": loss_sum / count, "samples": count}
+
+
+class ShuffledLabels(torch.utils.data.Dataset):
+    """The control: each item keeps its inputs but takes the labels of a randomly chosen other item."""
+
+    def __init__(self, dataset, seed: int):
+        self.dataset = dataset
+        self.source = torch.randperm(len(dataset), generator=torch.Generator().manual_seed(seed)).tolist()
+
+    def __len__(self):
+        return len(self.dataset)
+
+    def __getitem__(self, index):
+        labels = self.dataset.samples[self.source[index]]
+        return dataclasses.replace(self.dataset[index], y_targ=int(labels["y_targ"]), y_dest=int(labels["y_dest"]),
+                                   y=int(labels["y"]))
+
+
+def batch_indices(step: int, batch_size: int, size: int, seed: int) -> list[int]:
+    """The samples of a training step: consecutive slices of one seeded permutation per epoch, so the order is a
+    function of (seed, step) and a resumed run sees the batches the uninterrupted one would have."""
+    indices = []
+    for position in range(step * batch_size, (step + 1) * batch_size):
+        epoch, offset = divmod(position, size)
+        order = torch.randperm(size, generator=torch.Generator().manual_seed(seed * 1_000_003 + epoch))
+        indices.append(int(order[offset]))
+    return indices
+
+
+def write_curve(history: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [h["step"] for h in history]
+    figure, loss_axis = plt.subplots(figsize=(6, 4))
+    loss_axis.plot(steps, [h["train_loss"] for h in history], "o-", label="train loss")
+    loss_axis.plot(steps, [h["val_loss"] for h in history], "s-", label="val loss")
+    loss_axis.set_xlabel("step")
+    loss_axis.set_ylabel("loss")
+    accuracy_axis = loss_axis.twinx()
+    accuracy_axis.plot(steps, [h["val_accuracy"] for h in history], "^-", color="tab:green", label="val accuracy")
+    accuracy_axis.set_ylabel("val accuracy")
+    figure.legend(loc="upper right")
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def without_steps(identity: dict) -> dict:
+    """What must match for a resume: everything but train.steps, which a resume may raise."""
+    recipe = identity["recipe"]
+    return {**identity, "recipe": {**recipe, "train": {k: v for k, v in recipe["train"].items() if k != "steps"}}}
+
+
+def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]:
+    """Write (or, on resume, check) config.json and vocab.txt; return the stored config and the tokenizer."""
+    recipe = config.recipe
+    stored_path = seed_dir / "config.json"
+    data = Path(config.data)
+    manifest = data / "manifest.json"
+    identity = {
+        "kind": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels, "recipe": recipe,
+        "data": str(data.resolve()), "manifest_sha256": sha256_of(manifest) if manifest.is_file() else None,
+    }
+    if stored_path.is_file():
+        stored = json.loads(stored_path.read_text())
+        if without_steps({k: stored.get(k) for k in identity}) != without_steps(identity):
+            raise ValueError(f"{stored_path}: the run there has another configuration; use another --run-dir")
+        stored["recipe"] = recipe  # a resume may raise train.steps
+        stored_path.write_text(json.dumps(stored, indent=1))
+        tokenizer = load_tokenizer(seed_dir / "vocab.txt", recipe["model"]["max_tokens"],
+                                   recipe["tokenizer"]["lowercase"], stored["vocab_sha256"])
+        return stored, tokenizer
+    given = recipe["tokenizer"]["vocab"]
+    vocab_path = prepare_vocabulary(seed_dir, split_instructions(data, "train"), Path(given) if given else None,
+                                    recipe["tokenizer"]["vocab_size"], recipe["tokenizer"]["lowercase"])
+    tokenizer = load_tokenizer(vocab_path, recipe["model"]["max_tokens"], recipe["tokenizer"]["lowercase"])
+    model_config = ModelConfig.from_dict({**recipe["model"], "kind": config.kind,
+                                          "vocab_size": tokenizer.get_vocab_size()})
+    stored = {**identity, "model": model_config.to_dict(), "vocab_sha256": sha256_of(vocab_path)}
+    stored_path.write_text(json.dumps(stored, indent=1))
+    return stored, tokenizer
+
+
+def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device) -> dict:
+    seed_dir.mkdir(parents=True, exist_ok=True)
+    stored, tokenizer = prepare_seed_dir(config, seed_dir)
+    train_cfg = config.recipe["train"]
+    model_config = ModelConfig.from_dict(stored["model"])
+    torch.manual_seed(config.seed)
+    model = build_model(model_config).to(device)
+    parameters = count_parameters(model)
+    optimizer = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], betas=(train_cfg["beta1"], train_cfg["beta2"]))
+    K = model_config.context_regions
+    train_set = FetchCarryDataset(config.data, "train", K)
+    if config.shuffle_labels:
+        train_set = ShuffledLabels(train_set, config.seed)
+    val_set = FetchCarryDataset(config.data, "val", K)
+    step, history = 0, []
+    last_path = seed_dir / "last.pt"
+    if last_path.is_file():
+        state = torch.load(last_path, weights_only=True, map_location=device)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        torch.set_rng_state(state["rng"])
+        step, history = int(state["step"]), list(state["history"])
+    tokenize = make_tokenize(tokenizer)
+    print(f"{config.kind} seed {config.seed}: {parameters:,} trainable parameters, starting at step {step}",
+          file=sys.stderr)
+    losses = []
+    bar = tqdm(total=train_cfg["steps"], initial=step, desc=f"{config.kind} seed {config.seed}", disable=None)
+    while step < train_cfg["steps"]:
+        model.train()
+        items = [train_set[i] for i in batch_indices(step, train_cfg["batch_size"], len(train_set), config.seed)]
+        batch = collate(items, tokenize).to(device)
+        with autocast(device):
+            outputs = compute_outputs(model, batch, train_cfg["lambda_targ"], train_cfg["lambda_dest"])
+        optimizer.zero_grad(set_to_none=True)
+        outputs.loss.backward()
+        optimizer.step()
+        losses.append(float(outputs.loss.detach()))
+        step += 1
+        bar.update(1)
+        if step % train_cfg["eval_every"] == 0 or step == train_cfg["steps"]:
+            val = evaluate(model, val_set, tokenizer, device, train_cfg["eval_batch_size"])
+            best = max((h["val_accuracy"] for h in history), default=-1.0)
+            history.append({"step": step, "train_loss": sum(losses) / max(len(losses), 1),
+                            "val_loss": val["loss"], "val_accuracy": val["accuracy"]})
+            losses = []
+            if val["accuracy"] > best:
+                torch.save(model.state_dict(), seed_dir / "best.pt")
+            torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
+                        "rng": torch.get_rng_state(), "history": history}, last_path)
+            bar.set_postfix(val_acc=f"{val['accuracy']:.3f}")
+    bar.close()
+    best_entry = max(history, key=lambda h: h["val_accuracy"])  # first of equal maxima = the saved best.pt
+    model.load_state_dict(torch.load(seed_dir / "best.pt", weights_only=True, map_location=device))
+    test = evaluate(model, FetchCarryDataset(config.data, "test", K), tokenizer, device,
+                    train_cfg["eval_batch_size"])
+    metrics = {"model": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels,
+               "parameters": parameters, "best_step": best_entry["step"], "val_accuracy": best_entry["val_accuracy"],
+               "test_accuracy": test["accuracy"], "test_samples": test["samples"], "history": history}
+    (seed_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    write_curve(history, seed_dir / "curve.png")
+    return metrics
+
+
+def load_trained(seed_dir: Path, device: torch.device):
+    """(model at its best validation step, tokenizer, stored config) of ``RUN/seed-<s>``; vocab checksum checked."""
+    seed_dir = Path(seed_dir)
+    stored_path = seed_dir / "config.json"
+    if not stored_path.is_file():
+        raise FileNotFoundError(f"{stored_path}: not found; is {seed_dir} a seed directory of a training run?")
+    stored = json.loads(stored_path.read_text())
+    model = build_model(ModelConfig.from_dict(stored["model"]))
+    model.load_state_dict(torch.load(seed_dir / "best.pt", weights_only=True, map_location="cpu"))
+    tokenizer = load_tokenizer(seed_dir / "vocab.txt", stored["model"]["max_tokens"],
+                               stored["recipe"]["tokenizer"]["lowercase"], stored["vocab_sha256"])
+    return model.to(device).eval(), tokenizer, stored
+
+
+def seed_dirs(run: Path) -> list[Path]:
+    """The seed directories of a run directory, or ``run`` itself when it is one."""
+    run = Path(run)
+    if (run / "config.json").is_file():
+        return [run]
+    found = sorted(p for p in run.glob("seed-*") if (p / "config.json").is_file())
+    if not found:
+        raise FileNotFoundError(f"{run}: no seed-*/config.json; not a training run directory")
+    return found
+
+
+def comparison_table(summaries: list[dict]) -> str:
+    """The models side by side, like the paper's Table I."""
+    lines = [f"{'model':<28} {'seeds':>5} {'params':>12} {'val acc [%]':>14} {'test acc [%]':>14}"]
+    for s in summaries:
+        name = s["model"] + (" (shuffled)" if s["shuffle_labels"] else "")
+        lines.append(f"{name:<28} {len(s['seeds']):>5} {s['parameters']:>12,} "
+                     f"{100 * s['val_accuracy_mean']:>7.1f} +- {100 * s['val_accuracy_std']:<4.1f}"
+                     f"{100 * s['test_accuracy_mean']:>7.1f} +- {100 * s['test_accuracy_std']:<4.1f}")
+    return "\n".join(lines)
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    return statistics.fmean(values), statistics.stdev(values) if len(values) > 1 else 0.0
+
+
+def summarise(kind: str, runs: list[dict]) -> dict:
+    test_mean, test_std = mean_std([r["test_accuracy"] for r in runs])
+    val_mean, val_std = mean_std([r["val_accuracy"] for r in runs])
+    return {"model": kind, "seeds": [r["seed"] for r in runs], "shuffle_labels": runs[0]["shuffle_labels"],
+            "parameters": runs[0]["parameters"], "test_accuracy_mean": test_mean, "test_accuracy_std": test_std,
+            "val_accuracy_mean": val_mean, "val_accuracy_std": val_std,
+            "test_accuracy": [r["test_accuracy"] for r in runs]}
+
+
+def format_summary(summary: dict) -> str:
+    control = " (label-shuffled control)" if summary["shuffle_labels"] else ""
+    return (f"{summary['model']}{control}: test accuracy {100 * summary['test_accuracy_mean']:.1f} +- "
+            f"{100 * summary['test_accuracy_std']:.1f} % over seeds {summary['seeds']} "
+            f"(val {100 * summary['val_accuracy_mean']:.1f} +- {100 * summary['val_accuracy_std']:.1f} %)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(build_parser().parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("--device cuda: no CUDA device is available")
+    device = torch.device(args.device)
+    recipe = effective_recipe(args)
+    run_dir = args.run_dir or Path("runs") / args.model
+    runs = []
+    for seed in range(args.seed, args.seed + args.seeds):
+        config = TrainConfig(str(args.data), args.model, seed, args.shuffle_labels, recipe)
+        runs.append(train_seed(config, run_dir / f"seed-{seed}", device))
+    summary = summarise(args.model, runs)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(format_summary(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""Detect-stage speed against the bare model forward and a naive torchvision loop, on the same frames, one run.
+
+naive:  one image at a time under torch.no_grad(), ``model([image])`` for the detections, then a second
+        transform + backbone pass to pool the detected boxes through fc6 (the obvious way to get features).
+bare:   ``model(batch)`` under inference mode with the stage's settings (detections only, no features).
+stage:  ``RegionDetector.detect`` (one backbone pass, batched, features pooled from the same FPN maps).
+
+The naive loop runs at ``--naive-min-size`` / ``--naive-proposals`` (torchvision's defaults 800 / 1000); when these
+equal the stage's, the outputs must agree and the script says whether they do. Frames are rendered 300x300 RGB
+(ALFRED's frame size). Without ``--weights`` the detector is random-init (seeded): fine for timing, the
+detections mean nothing. Example: python bench/bench_detect.py --frames 8 --min-size 300 --proposals 300
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.nn import functional as F
+from torchvision.models.detection.transform import resize_boxes
+from torchvision.ops import box_iou
+
+from alfredfc.build.detect import DetectorConfig, FrameRegions, box_geometry, load_detector
+
+
+def synthetic_frames(count: int, seed: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    frames = []
+    for _ in range(count):
+        frame = np.full((300, 300, 3), rng.integers(40, 200, 3), dtype=np.uint8)
+        for x, y, w, h in rng.integers([0, 0, 15, 15], [250, 250, 90, 90], size=(6, 4)):
+            cv2.rectangle(frame, (int(x), int(y)), (int(x + w), int(y + h)), rng.integers(0, 255, 3).tolist(), -1)
+        frames.append(frame)
+    return frames
+
+
+def to_tensor(frame: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(frame).permute(2, 0, 1).float() / 255.0
+
+
+def naive_loop(model, frames: list[np.ndarray]) -> list[FrameRegions]:
+    results = []
+    with torch.no_grad():
+        for frame in frames:
+            image = to_tensor(frame)
+            detection = model([image])[0]
+            image_list, _ = model.transform([image])  # second pass, for the features
+            features = model.backbone(image_list.tensors)
+            boxes = resize_boxes(detection["boxes"], list(frame.shape[:2]), list(image_list.image_sizes[0]))
+            pooled = model.roi_heads.box_roi_pool(features, [boxes], image_list.image_sizes)
+            vectors = F.relu(model.roi_heads.box_head.fc6(pooled.flatten(1)))
+            results.append(FrameRegions(
+                detection["boxes"].numpy(), detection["scores"].numpy(), detection["labels"].numpy(),
+                vectors.numpy(), box_geometry(detection["boxes"].numpy(), frame.shape[1], frame.shape[0]),
+            ))
+    return results
+
+
+def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:
+    with torch.inference_mode():
+        for start in range(0, len(frames), batch_size):
+            model([to_tensor(frame) for frame in frames[start:start + batch_size]])
+
+
+def agreement(stage: list[FrameRegions], naive: list[FrameRegions]) -> str:
+    if any(len(a.scores) != len(b.scores) for a, b in zip(stage, naive)):
+        return "no (region counts differ)"
+    box = max((np.abs(a.boxes - b.boxes).max(initial=0.0) for a, b in zip(stage, naive)), default=0.0)
+    feature = max((np.abs(a.features - b.features).max(initial=0.0) for a, b in zip(stage, naive)), default=0.0)
+    classes = all(np.array_equal(a.classes, b.classes) for a, b in zip(stage, naive))
+    same = classes and box < 1e-2 and feature < 1e-3
+    return f"{'yes' if same else 'no'} (classes equal: {classes}, max box diff {box:.2e} px, max feature diff {feature:.2e})"
+
+
+def matched_fraction(stage: list[FrameRegions], naive: list[FrameRegions]) -> float:
+    """Share of naive detections that a stage detection of the same class overlaps at IoU >= 0.5."""
+    matched = total = 0
+    for a, b in zip(stage, naive):
+        total += len(b.scores)
+        if len(a.scores) and len(b.scores):
+            iou = box_iou(torch.from_numpy(b.boxes), torch.from_numpy(a.boxes)).numpy()
+            iou[b.classes[:, None] != a.classes[None, :]] = 0.0
+            matched += int((iou.max(axis=1) >= 0.5).sum())
+    return matched / max(total, 1)
+
+
+def timed(function) -> tuple[float, object]:
+    start = time.perf_counter()
+    result = function()
+    return time.perf_counter() - start, result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=8)
+    parser.add_argument("--min-size", type=int, default=800)
+    parser.add_argument("--max-size", type=int, default=1333)
+    parser.add_argument("--proposals", type=int, default=1000, help="stage rpn_post_nms_top_n")
+    parser.add_argument("--max-regions", type=int, default=100)
+    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--naive-min-size", type=int, default=800)
+    parser.add_argument("--naive-proposals", type=int, default=1000)
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    parser.add_argument("--repeats", type=int, default=1, help="timings are the best of this many rounds")
+    parser.add_argument("--weights", type=Path, default=None)
+    parser.add_argument("--classes", type=Path, default=None)
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+
+    torch.set_num_threads(args.threads)
+    config = DetectorConfig(
+        weights=args.weights, classes=args.classes, random_init=args.weights is None, min_size=args.min_size,
+        max_size=args.max_size, max_regions=args.max_regions, rpn_post_nms_top_n=args.proposals,
+        batch_size=args.batch_size, device=args.device,
+    )
+    detector = load_detector(config)
+    naive_config = dataclasses.replace(
+        config, min_size=args.naive_min_size, max_size=max(args.max_size, args.naive_min_size),
+        rpn_post_nms_top_n=args.naive_proposals, batch_size=1,
+    )
+    same_settings = naive_config == dataclasses.replace(config, batch_size=1)
+    naive_model = detector.model if same_settings else load_detector(naive_config).model
+    frames = synthetic_frames(args.frames, seed=0)
+
+    warm = frames[: min(2, len(frames))]  # first calls pay one-off allocation costs
+    naive_loop(naive_model, warm), bare_forward(detector.model, warm, args.batch_size), detector.detect(warm)
+    best = {"naive": float("inf"), "bare": float("inf"), "stage": float("inf")}
+    for _ in range(args.repeats):
+        seconds, naive = timed(lambda: naive_loop(naive_model, frames))
+        best["naive"] = min(best["naive"], seconds)
+        seconds, _ = timed(lambda: bare_forward(detector.model, frames, args.batch_size))
+        best["bare"] = min(best["bare"], seconds)
+        seconds, stage = timed(lambda: detector.detect(frames))
+        best["stage"] = min(best["stage"], seconds)
+
+    fps = {name: args.frames / seconds for name, seconds in best.items()}
+    print(f"device {args.device}, torch threads {torch.get_num_threads()}, {args.frames} frames 300x300, "
+          f"weights {detector.describe()['weights_source']}")
+    print(f"stage: min_size {args.min_size}, proposals {args.proposals}, batch {args.batch_size}; "
+          f"naive: min_size {args.naive_min_size}, proposals {args.naive_proposals}, batch 1")
+    for name in ("naive", "bare", "stage"):
+        print(f"{name:6s} {fps[name]:7.2f} frames/s  ({best[name]:.2f} s)")
+    print(f"stage / naive speed: {fps['stage'] / fps['naive']:.2f}x")
+    print(f"stage overhead over bare forward: {100 * (best['stage'] / best['bare'] - 1):+.1f}%")
+    if same_settings:
+        print(f"outputs agree with naive: {agreement(stage, naive)}")
+    else:
+        print(f"settings differ, outputs not expected to agree; naive detections matched by the stage "
+              f"(same class, IoU >= 0.5): {matched_fraction(stage, naive):.1%}")
+
+
+if __name__ == "__main__":
+    main()

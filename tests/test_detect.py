@@ -1,0 +1,194 @@
+"""The detect stage on rendered frames with a seeded random-init torchvision Faster R-CNN (no downloads)."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from alfredfc.build.detect import DetectorConfig, FrameRegions, box_geometry, load_detector
+from alfredfc.build.detector_weights import (
+    DetectorWeightsError,
+    coco_class_names,
+    coco_hub_path,
+    load_class_names,
+    save_class_names,
+)
+
+CONFIG = DetectorConfig(
+    random_init=True, min_size=300, max_size=1000, score_threshold=0.0, max_regions=12, rpn_post_nms_top_n=100,
+    batch_size=2, seed=7,
+)
+
+
+def render_frame(seed: int, size: int = 300) -> np.ndarray:
+    """A flat-coloured room with a few filled rectangles, RGB uint8."""
+    rng = np.random.default_rng(seed)
+    frame = np.full((size, size, 3), rng.integers(40, 200, 3), dtype=np.uint8)
+    for _ in range(4):
+        x1, y1 = rng.integers(0, size - 60, 2)
+        x2, y2 = x1 + rng.integers(20, 60), y1 + rng.integers(20, 60)
+        cv2.rectangle(frame, (int(x1), int(y1)), (int(x2), int(y2)), tuple(int(c) for c in rng.integers(0, 255, 3)), -1)
+    return frame
+
+
+@pytest.fixture(scope="module", autouse=True)
+def two_threads():
+    previous = torch.get_num_threads()
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="module")
+def detector():
+    return load_detector(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return [render_frame(seed) for seed in range(3)]
+
+
+@pytest.fixture(scope="module")
+def regions(detector, frames):
+    return detector.detect(frames)
+
+
+def assert_same_regions(a: FrameRegions, b: FrameRegions, box_scale: float = 1.0):
+    np.testing.assert_allclose(a.boxes * box_scale, b.boxes, rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(a.scores, b.scores, rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(a.classes, b.classes)
+    np.testing.assert_allclose(a.features, b.features, rtol=1e-3, atol=1e-4)
+
+
+def test_box_geometry_is_the_papers_formula():
+    geometry = box_geometry(np.array([[30.0, 60.0, 90.0, 150.0]]), width=300, height=200)
+    np.testing.assert_allclose(geometry, [[0.1, 0.3, 0.3, 0.75, 0.2, 0.45, 0.09]], rtol=1e-6)
+    assert geometry.dtype == np.float32
+
+
+def test_detect_shapes_dtypes_and_order(regions, frames):
+    assert len(regions) == len(frames)
+    for frame_regions in regions:
+        n = len(frame_regions.scores)
+        assert 0 < n <= CONFIG.max_regions
+        assert frame_regions.boxes.shape == (n, 4) and frame_regions.boxes.dtype == np.float32
+        assert frame_regions.scores.dtype == np.float32
+        assert frame_regions.classes.dtype == np.int64 and frame_regions.classes.min() >= 1
+        assert frame_regions.features.shape == (n, 1024) and frame_regions.features.dtype == np.float32
+        assert frame_regions.features.min() >= 0.0  # ReLU(fc6)
+        assert np.all(np.diff(frame_regions.scores) <= 0)
+        boxes = frame_regions.boxes
+        assert boxes.min() >= 0 and boxes[:, [0, 2]].max() <= 300 and boxes[:, [1, 3]].max() <= 300
+        np.testing.assert_array_equal(frame_regions.geometry, box_geometry(boxes, 300, 300))
+
+
+def test_features_equal_independent_pooling_of_the_returned_boxes(detector, frames, regions):
+    """A second, separate backbone pass pooling the returned boxes gives the features detect returned."""
+    model = detector.model
+    with torch.inference_mode():
+        image = torch.from_numpy(frames[0]).permute(2, 0, 1).float() / 255.0
+        image_list, _ = model.transform([image])
+        features = model.backbone(image_list.tensors)
+        scale = image_list.image_sizes[0][0] / 300.0
+        boxes = torch.from_numpy(regions[0].boxes) * scale
+        pooled = model.roi_heads.box_roi_pool(features, [boxes], image_list.image_sizes)
+        expected = F.relu(model.roi_heads.box_head.fc6(pooled.flatten(1))).numpy()
+    np.testing.assert_allclose(regions[0].features, expected, rtol=1e-3, atol=1e-4)
+
+
+def test_batched_equals_one_by_one_and_seeding_is_deterministic(detector, frames, regions):
+    single = load_detector(dataclasses.replace(CONFIG, batch_size=1))
+    for name, tensor in detector.model.state_dict().items():
+        assert torch.equal(tensor, single.model.state_dict()[name]), name
+    for batched, alone in zip(regions, single.detect(frames)):
+        assert_same_regions(batched, alone)
+
+
+def test_boxes_map_back_through_the_resize(detector, frames, regions):
+    """A 600 px pixel-doubled frame is resized to exactly the 300 px frame: same regions, boxes doubled."""
+    doubled = np.repeat(np.repeat(frames[0], 2, axis=0), 2, axis=1)
+    assert_same_regions(regions[0], detector.detect([doubled])[0], box_scale=2.0)
+
+    known = np.array([[20.0, 30.0, 140.5, 210.0], [0.0, 0.0, 300.0, 300.0]], dtype=np.float32)
+    small, large = detector.regions_for_boxes([frames[0], doubled], [known, known * 2], [np.array([3, 5])] * 2)
+    np.testing.assert_array_equal(small.boxes, known)
+    np.testing.assert_array_equal(large.boxes, known * 2)
+    np.testing.assert_array_equal(small.scores, [1.0, 1.0])
+    np.testing.assert_array_equal(small.classes, [3, 5])
+    np.testing.assert_allclose(small.features, large.features, rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(small.geometry, large.geometry, rtol=1e-6)
+
+
+def test_oracle_features_match_detect_at_the_same_boxes(detector, frames, regions):
+    oracle = detector.regions_for_boxes(frames, [r.boxes for r in regions], [r.classes for r in regions])
+    for detected, given in zip(regions, oracle):
+        np.testing.assert_allclose(detected.features, given.features, rtol=1e-3, atol=1e-4)
+
+
+def test_oracle_rejects_a_box_outside_the_frame(detector, frames):
+    with pytest.raises(ValueError, match="outside the 300x300 frame"):
+        detector.regions_for_boxes([frames[0]], [np.array([[10.0, 10.0, 320.0, 50.0]])], [np.array([1])])
+
+
+def test_missing_weights_error_names_the_path_and_flags(tmp_path, monkeypatch):
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path))
+    expected = tmp_path / "hub" / "checkpoints" / "fasterrcnn_resnet50_fpn_coco-258fb6c6.pth"
+    assert coco_hub_path() == expected
+    with pytest.raises(DetectorWeightsError) as error:
+        load_detector(dataclasses.replace(CONFIG, random_init=False))
+    for part in (str(expected), "--detector-weights", "--detector-classes", "--random-init-detector"):
+        assert part in str(error.value)
+    with pytest.raises(DetectorWeightsError, match="not found"):
+        load_detector(dataclasses.replace(CONFIG, random_init=False, weights=tmp_path / "absent.pth"))
+
+
+def test_state_dict_round_trip_with_a_classes_file(detector, frames, regions, tmp_path, monkeypatch):
+    weights = tmp_path / "detector.pth"
+    torch.save(detector.model.state_dict(), weights)
+    classes = tmp_path / "detector.classes.txt"
+    save_class_names(classes, detector.class_names)
+    assert load_class_names(classes) == detector.class_names == coco_class_names()
+
+    loaded = load_detector(dataclasses.replace(CONFIG, random_init=False, weights=weights, classes=classes))
+    assert loaded.describe()["weights_sha256"] == hashlib.sha256(weights.read_bytes()).hexdigest()
+    assert loaded.describe()["weights_source"] == "file"
+    for original, reloaded in zip(regions, loaded.detect(frames)):
+        assert_same_regions(original, reloaded)
+
+    # the classes file is found beside the weights when not named; a wrong class count is refused
+    assert load_detector(dataclasses.replace(CONFIG, random_init=False, weights=weights)).class_names == coco_class_names()
+    save_class_names(classes, ["__background__", "Apple", "Mug"])
+    with pytest.raises(DetectorWeightsError, match="91 classes but the class names list 3"):
+        load_detector(dataclasses.replace(CONFIG, random_init=False, weights=weights, classes=classes))
+
+    # the same file in the torch hub cache is taken as torchvision's COCO weights, with its BN eps of 0
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path))
+    coco_hub_path().parent.mkdir(parents=True)
+    weights.rename(coco_hub_path())
+    hub = load_detector(dataclasses.replace(CONFIG, random_init=False))
+    assert hub.describe()["weights_source"] == "torch-hub-coco-v1"
+    assert hub.describe()["batch_norm_eps"] == 0.0 and hub.class_names == coco_class_names()
+
+
+def test_class_names_file_must_start_with_background(tmp_path):
+    path = tmp_path / "bad.txt"
+    path.write_text("Apple\nMug\n", encoding="utf-8")
+    with pytest.raises(DetectorWeightsError, match=str(path)):
+        load_class_names(path)
+
+
+def test_config_recipe_round_trip_and_strict_keys():
+    config = dataclasses.replace(CONFIG, random_init=False, weights=None, classes=None)
+    recipe = config.to_recipe()
+    assert recipe["weights"] == "" and DetectorConfig.from_recipe(recipe) == config
+    with pytest.raises(ValueError, match="unknown keys \\['threads'\\]"):
+        DetectorConfig.from_recipe({**recipe, "threads": 2})
+    with pytest.raises(ValueError, match="max_regions"):
+        dataclasses.replace(config, max_regions=0)

@@ -1,0 +1,171 @@
+"""Masking the placed object: exact from replay instance masks, estimated from the put block's frames."""
+
+import json
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from alfredfc.alfred.records import EpisodeError
+from alfredfc.build.mask import (
+    MaskInputs,
+    fill_region,
+    mask_placed_object,
+    read_color_to_object_id,
+    read_instance_mask,
+)
+
+SIZE = 300
+PLACED_ID = "Apple|+01.00|+00.90|-01.50"
+PLACED_COLOR = (12, 200, 77)  # (r, g, b) key order = cv2.imread channel order
+TABLE_COLOR = (90, 10, 240)
+
+
+def _jpeg(image: np.ndarray) -> np.ndarray:
+    """Round-trip through JPEG like ALFRED's raw_images, so the estimator sees compression noise."""
+    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    assert ok
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
+
+
+def _room(rng: np.random.Generator, wall: tuple[int, int, int]) -> np.ndarray:
+    image = np.empty((SIZE, SIZE, 3), np.uint8)
+    image[:] = wall
+    cv2.rectangle(image, (0, 200), (SIZE, SIZE), (70, 60, 50), -1)  # floor
+    noise = rng.integers(-6, 7, size=image.shape)
+    return np.clip(image.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+
+
+def _draw_held(image: np.ndarray) -> np.ndarray:
+    """The held object: large, lower middle, at the same screen place in every view."""
+    cv2.ellipse(image, (150, 255), (55, 40), 0, 0, 360, (30, 180, 230), -1)
+    return image
+
+
+def _scene(seed: int = 0, placed_center=(200, 128)):
+    """(MaskInputs without replay data, the true placed-object mask)."""
+    rng = np.random.default_rng(seed)
+    put_view = _room(rng, (200, 200, 190))
+    table = np.zeros((SIZE, SIZE), np.uint8)
+    cv2.rectangle(table, (60, 130), (270, 240), 1, -1)
+    put_view[table.astype(bool)] = (150, 110, 60)
+    put_first = _draw_held(put_view.copy())
+    held = np.all(put_first == (30, 180, 230), axis=2)
+    truth = np.zeros((SIZE, SIZE), np.uint8)
+    cv2.circle(truth, placed_center, 18, 1, -1)  # bottom part on the table, top part over the wall
+    after = put_view.copy()
+    after[truth.astype(bool)] = (40, 160, 40)
+
+    pickup_view = _room(rng, (120, 140, 200))
+    cv2.rectangle(pickup_view, (20, 150), (140, 230), (60, 60, 160), -1)  # counter of the pickup view
+    pickup_first = pickup_view.copy()
+    cv2.circle(pickup_first, (80, 140), 14, (40, 160, 40), -1)  # the target before the grasp
+    pickup_held = _draw_held(pickup_view.copy())
+
+    inputs = MaskInputs(
+        after_place=_jpeg(after),
+        put_block_first=_jpeg(put_first),
+        receptacle_mask=table.astype(bool) & ~held,
+        pickup_first=_jpeg(pickup_first),
+        pickup_held=_jpeg(pickup_held),
+        source="synthetic test scene",
+    )
+    return inputs, truth.astype(bool)
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / (a | b).sum())
+
+
+def test_replay_mask_is_exact_and_resized_nearest_from_600():
+    inputs, truth = _scene()
+    instance = np.zeros((600, 600, 3), np.uint8)
+    instance[:] = TABLE_COLOR
+    instance[np.kron(truth, np.ones((2, 2), bool)).astype(bool)] = PLACED_COLOR
+    colors = {PLACED_COLOR: PLACED_ID, TABLE_COLOR: "DiningTable|+01.00|+00.00|-01.50"}
+    masked = mask_placed_object(replace(inputs, instance_mask=instance, color_to_object_id=colors,
+                                        placed_object_id=PLACED_ID))
+    assert masked.method == "replay" and masked.fill == "zeros"
+    np.testing.assert_array_equal(masked.object_mask, truth)
+    assert (masked.image[truth] == 0).all()
+    np.testing.assert_array_equal(masked.image[~truth], inputs.after_place[~truth])
+
+
+def test_replay_without_the_placed_id_is_mask_not_found():
+    inputs, _ = _scene()
+    instance = np.zeros((SIZE, SIZE, 3), np.uint8)
+    with pytest.raises(EpisodeError) as error:
+        mask_placed_object(replace(inputs, instance_mask=instance, color_to_object_id={TABLE_COLOR: "Table|1"},
+                                   placed_object_id=PLACED_ID))
+    assert error.value.reason == "mask_not_found" and PLACED_ID in error.value.message
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_estimate_matches_truth_with_pickup_frames(seed):
+    inputs, truth = _scene(seed)
+    masked = mask_placed_object(inputs)
+    assert masked.method == "estimated"
+    assert _iou(masked.object_mask, truth) >= 0.85
+
+
+def test_estimate_separates_a_placed_object_that_touches_the_held_one():
+    inputs, truth = _scene(placed_center=(150, 203))  # touches the held object on screen
+    assert _iou(mask_placed_object(inputs).object_mask, truth) >= 0.75
+    # without the pickup frames the two merge into one region that lies mostly off the receptacle
+    with pytest.raises(EpisodeError, match="mask_not_found"):
+        mask_placed_object(replace(inputs, pickup_first=None, pickup_held=None))
+
+
+def test_estimate_without_pickup_frames_when_apart():
+    inputs, truth = _scene()
+    assert _iou(mask_placed_object(replace(inputs, pickup_first=None, pickup_held=None)).object_mask, truth) >= 0.8
+
+
+def test_nothing_placed_is_mask_not_found():
+    inputs, _ = _scene()
+    with pytest.raises(EpisodeError) as error:
+        mask_placed_object(replace(inputs, after_place=inputs.put_block_first))
+    assert error.value.reason == "mask_not_found" and "synthetic test scene" in error.value.message
+
+
+def test_fills_touch_only_the_mask():
+    image = np.random.default_rng(3).integers(0, 256, size=(SIZE, SIZE, 3), dtype=np.uint8)
+    mask = np.zeros((SIZE, SIZE), bool)
+    mask[100:140, 50:90] = True
+    for fill in ("zeros", "mean", "inpaint"):
+        out = fill_region(image, mask, fill)
+        np.testing.assert_array_equal(out[~mask], image[~mask])
+        assert not np.array_equal(out[mask], image[mask])
+    mean = fill_region(image, mask, "mean")
+    np.testing.assert_allclose(mean[mask][0], image[~mask].mean(axis=0), atol=0.5)
+    with pytest.raises(ValueError, match="fill"):
+        fill_region(image, mask, "blur")
+
+
+def test_read_color_to_object_id_and_instance_mask(tmp_path):
+    path = tmp_path / "augmented_traj_data.json"
+    table = {"(12, 200, 77)": {"objectID": PLACED_ID, "objectType": "Apple"},
+             "(90, 10, 240)": {"objectID": "DiningTable|1", "objectType": "DiningTable"}}
+    path.write_text(json.dumps({"scene": {"color_to_object_type": table}}))
+    assert read_color_to_object_id(path) == {PLACED_COLOR: PLACED_ID, TABLE_COLOR: "DiningTable|1"}
+
+    png = tmp_path / "000000007.png"
+    pixels = np.zeros((600, 600, 3), np.uint8)
+    pixels[10:20, 10:20] = PLACED_COLOR
+    cv2.imwrite(str(png), pixels)  # as the replay script writes them: no channel swap
+    assert tuple(read_instance_mask(png)[15, 15]) == PLACED_COLOR
+
+
+@pytest.mark.parametrize("content", ["not json", '{"scene": {}}', '{"scene": {"color_to_object_type": {"red": {}}}}'])
+def test_bad_replay_json_names_the_file(tmp_path, content):
+    path = tmp_path / "augmented_traj_data.json"
+    path.write_text(content)
+    with pytest.raises(EpisodeError) as error:
+        read_color_to_object_id(path)
+    assert error.value.reason == "bad_replay" and str(path) in error.value.message
+
+
+def test_missing_instance_mask_names_the_file(tmp_path):
+    with pytest.raises(EpisodeError, match="000000001.png"):
+        read_instance_mask(tmp_path / "000000001.png")

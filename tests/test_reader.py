@@ -1,0 +1,368 @@
+"""The ALFRED reader: trajectory parsing, pair selection on every real action pattern, layout walking, frame files.
+
+Synthetic trajectories follow the real schema (see ../shared/alfred/README.md); the real files are checked when
+../shared/alfred exists, against a second extraction written with plain loops over the raw JSON.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from alfredfc.alfred.frames import frame_file_name, frame_path, load_frame
+from alfredfc.alfred.pairs import find_pair
+from alfredfc.alfred.records import EpisodeError
+from alfredfc.alfred.rle import decode_rle
+from alfredfc.alfred.summary import scan_record
+from alfredfc.alfred.trajectory import object_type, read_episode
+from alfredfc.alfred.walk import ALL_SPLITS, find_split_dirs, walk_episodes
+
+REAL_ROOT = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
+needs_real = pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
+
+APPLE, KNIFE, DESK, FRIDGE = "Apple|+01.00|+00.90|-02.00", "ButterKnife|+00.50|+00.90|-01.00", "Desk|-00.87|-00.01|-02.44", "Fridge|+02.00|+00.00|-03.00"
+SLICE = APPLE + "|AppleSliced_3"
+
+
+def rect_rle(x1, y1, x2, y2):
+    """Runs of the rectangle columns x1..x2-1, rows y1..y2-1 (one run per row)."""
+    return [[row * 300 + x1, x2 - x1] for row in range(y1, y2)]
+
+
+def make_traj(interactions, sliced=False, target="Apple", parent="Desk", task_type="pick_and_place_simple", anns=2):
+    """A trajectory with a MoveAhead (1 frame) between interactions; interactions own 15 frames (5 before, 10 after).
+
+    ``interactions``: (action, objectId, receptacleObjectId or None, (x1, y1, x2, y2) mask rectangle)."""
+    low_actions, low_counts = [], []
+    for action, object_id, receptacle_id, rect in interactions:
+        low_actions.append({"api_action": {"action": "MoveAhead"}, "discrete_action": {"action": "MoveAhead_25", "args": {}}, "high_idx": 0})
+        low_counts.append(1)
+        api = {"action": action, "objectId": object_id}
+        if receptacle_id:
+            api["receptacleObjectId"] = receptacle_id
+        x1, y1, x2, y2 = rect
+        args = {"bbox": [x1, y1 + 1, x2 - 1, y2], "mask": rect_rle(*rect), "point": [(x1 + x2) // 2, (y1 + y2) // 2]}
+        low_actions.append({"api_action": api, "discrete_action": {"action": action, "args": args}, "high_idx": 1})
+        low_counts.append(15)
+    images = [{"high_idx": 0, "image_name": "%09d.png" % k, "low_idx": low}
+              for k, low in enumerate(low for low, count in enumerate(low_counts) for _ in range(count))]
+    return {
+        "images": images,
+        "pddl_params": {"object_sliced": sliced, "object_target": target, "parent_target": parent, "mrecep_target": "", "toggle_target": ""},
+        "plan": {"high_pddl": [], "low_actions": low_actions},
+        "scene": {"scene_num": 307, "floor_plan": "FloorPlan307"},
+        "task_id": "trial_T0",
+        "task_type": task_type,
+        "turk_annotations": {"anns": [{"assignment_id": "a", "task_desc": f"move the apple {k}", "high_descs": ["go", "take"], "votes": [1, 1]} for k in range(anns)]},
+    }
+
+
+def write_traj(root, split, task_dir, trial_dir, traj):
+    path = Path(root) / split / task_dir / trial_dir / "traj_data.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(traj if isinstance(traj, str) else json.dumps(traj))
+    return path
+
+
+def pair_of(tmp_path, traj):
+    path = write_traj(tmp_path, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T0", traj)
+    return find_pair(read_episode(path, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T0"), None)
+
+
+def block(traj, low_idx):
+    indices = [k for k, image in enumerate(traj["images"]) if image["low_idx"] == low_idx]
+    return indices[0], indices[-1]
+
+
+def test_object_type_rule():
+    assert object_type(APPLE) == "Apple"
+    assert object_type(SLICE) == "AppleSliced"
+    assert object_type("Sink|-01.99|+01.14|-00.98|SinkBasin") == "SinkBasin"
+    assert object_type("Glassbottle|+01.00|+00.90|-02.00") == "Glassbottle"
+
+
+def test_read_episode_fields(tmp_path):
+    traj = make_traj([("PickupObject", APPLE, None, (10, 20, 30, 40)), ("PutObject", APPLE, DESK, (50, 60, 120, 90))], anns=3)
+    path = write_traj(tmp_path, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T0", traj)
+    episode = read_episode(path, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T0")
+    assert episode.episode_id == "train/pick_and_place_simple-Apple-None-Desk-307/trial_T0"
+    assert episode.scene == 307 and episode.task_type == "pick_and_place_simple"
+    assert [a.repeat_idx for a in episode.annotations] == [0, 1, 2]
+    assert episode.annotations[1].task_desc == "move the apple 1" and episode.annotations[1].votes == (1, 1)
+    pickup, put = episode.interactions
+    assert (pickup.first_image, pickup.last_image) == block(traj, 1)
+    assert put.receptacle_type == "Desk" and put.low_idx == 3
+
+
+@pytest.mark.parametrize(
+    "pattern",
+    [
+        # (interaction sequence, sliced, index of the expected pickup and put among the interactions)
+        ([("PickupObject", APPLE, None), ("PutObject", APPLE, DESK)], False, (0, 1)),
+        ([("PickupObject", APPLE, None), ("OpenObject", FRIDGE, None), ("PutObject", APPLE, FRIDGE), ("CloseObject", FRIDGE, None)], False, (0, 2)),
+        ([("OpenObject", FRIDGE, None), ("PickupObject", APPLE, None), ("CloseObject", FRIDGE, None), ("PutObject", APPLE, DESK)], False, (1, 3)),
+        ([("CloseObject", FRIDGE, None), ("PickupObject", APPLE, None), ("PutObject", APPLE, DESK)], False, (1, 2)),
+        ([("OpenObject", FRIDGE, None), ("PickupObject", APPLE, None), ("CloseObject", FRIDGE, None), ("OpenObject", FRIDGE, None), ("PutObject", APPLE, FRIDGE), ("CloseObject", FRIDGE, None)], False, (1, 4)),
+        # sliced: the knife is carried and put down first; the slice's pair is the last one
+        ([("PickupObject", KNIFE, None), ("SliceObject", APPLE, None), ("PutObject", KNIFE, DESK), ("PickupObject", SLICE, None), ("PutObject", SLICE, DESK)], True, (3, 4)),
+        # sliced: the whole apple is carried somewhere, sliced, then a slice is put away
+        ([("PickupObject", SLICE, None), ("PutObject", SLICE, DESK), ("OpenObject", FRIDGE, None), ("PickupObject", SLICE, None), ("CloseObject", FRIDGE, None), ("PutObject", SLICE, DESK), ("PickupObject", KNIFE, None), ("SliceObject", APPLE, None)], True, (3, 5)),
+        ([("OpenObject", FRIDGE, None), ("PickupObject", SLICE, None), ("CloseObject", FRIDGE, None), ("PutObject", SLICE, DESK), ("PickupObject", KNIFE, None), ("SliceObject", APPLE, None)], True, (1, 3)),
+    ],
+)
+def test_pair_selection_on_real_patterns(tmp_path, pattern):
+    sequence, sliced, (pickup_at, put_at) = pattern
+    rects = [(10 + 5 * k, 10 + 7 * k, 40 + 5 * k, 50 + 7 * k) for k in range(len(sequence))]
+    traj = make_traj([(a, o, r, rect) for (a, o, r), rect in zip(sequence, rects)], sliced=sliced)
+    pair = pair_of(tmp_path, traj)
+    pickup_low, put_low = 2 * pickup_at + 1, 2 * put_at + 1  # a MoveAhead precedes each interaction
+    assert (pair.pickup.low_idx, pair.put.low_idx) == (pickup_low, put_low)
+    assert pair.target_image_index == block(traj, pickup_low)[0]
+    assert pair.destination_image_index == block(traj, put_low)[1]
+    assert pair.target_image == "%09d.jpg" % pair.target_image_index
+    x1, y1, x2, y2 = rects[pickup_at]
+    assert pair.target_box == (x1, y1, x2, y2)
+    assert pair.destination_box == tuple(float(v) for v in rects[put_at])
+    assert pair.object_type == ("AppleSliced" if sliced else "Apple")
+
+
+@pytest.mark.parametrize(
+    "sequence",
+    [
+        [("PickupObject", KNIFE, None), ("SliceObject", APPLE, None)],  # the 13 real knife-only trajectories
+        [("PickupObject", KNIFE, None), ("OpenObject", FRIDGE, None), ("SliceObject", APPLE, None), ("CloseObject", FRIDGE, None)],
+        [("PickupObject", SLICE, None), ("PickupObject", KNIFE, None), ("PutObject", SLICE, DESK)],  # another pickup between
+    ],
+)
+def test_no_pair(tmp_path, sequence):
+    traj = make_traj([(a, o, r, (10, 10, 20, 20)) for a, o, r in sequence], sliced=True)
+    with pytest.raises(EpisodeError) as error:
+        pair_of(tmp_path, traj)
+    assert error.value.reason == "no_pickup_put_pair"
+
+
+def test_out_of_range_pickup_mask_is_bad_mask(tmp_path):
+    traj = make_traj([("PickupObject", APPLE, None, (10, 10, 20, 20)), ("PutObject", APPLE, DESK, (10, 10, 20, 20))])
+    traj["plan"]["low_actions"][1]["discrete_action"]["args"]["mask"] = [[89990, 20]]
+    with pytest.raises(EpisodeError) as error:
+        pair_of(tmp_path, traj)
+    assert error.value.reason == "bad_mask" and "traj_data.json" in error.value.message
+
+
+SIMPLE = [("PickupObject", APPLE, None, (10, 20, 30, 40)), ("PutObject", APPLE, DESK, (50, 60, 120, 90))]
+
+
+@pytest.mark.parametrize(
+    "damage, reason",
+    [
+        (lambda t: "{not json", "bad_json"),
+        (lambda t: "[1, 2]", "bad_json"),
+        (lambda t: {k: v for k, v in t.items() if k != "plan"}, "no_plan"),
+        (lambda t: {**t, "images": []}, "no_plan"),
+        (lambda t: {**t, "scene": {}}, "missing_key"),
+        (lambda t: {**t, "scene": {"scene_num": "307"}}, "bad_value"),
+        (lambda t: {**t, "pddl_params": {**t["pddl_params"], "object_sliced": 0}}, "bad_value"),
+        (lambda t: {**t, "turk_annotations": {"anns": []}}, "no_annotations"),
+        (lambda t: {**t, "images": t["images"][::-1]}, "bad_value"),  # blocks not contiguous
+    ],
+)
+def test_bad_trajectories_get_reason_codes(tmp_path, damage, reason):
+    traj = damage(make_traj(SIMPLE))
+    path = write_traj(tmp_path, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T0", traj)
+    with pytest.raises(EpisodeError) as error:
+        read_episode(path, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T0")
+    assert error.value.reason == reason and str(path) in error.value.message
+
+
+# --- layout --------------------------------------------------------------------------------------------------------
+
+
+def test_find_split_dirs_accepts_the_folder_or_its_parent(tmp_path):
+    (tmp_path / "json_2.1.0" / "train").mkdir(parents=True)
+    (tmp_path / "json_2.1.0" / "tests_seen").mkdir()
+    assert find_split_dirs(tmp_path) == {"train": tmp_path / "json_2.1.0" / "train", "tests_seen": tmp_path / "json_2.1.0" / "tests_seen"}
+    assert find_split_dirs(tmp_path / "json_2.1.0")["train"] == tmp_path / "json_2.1.0" / "train"
+    (tmp_path / "full_2.1.0" / "train").mkdir(parents=True)
+    assert find_split_dirs(tmp_path)["train"] == tmp_path / "full_2.1.0" / "train"  # the one with frames wins
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / "json_2.1.0" / "train")):
+        find_split_dirs(tmp_path / "json_2.1.0" / "train")
+
+
+def test_walk_reports_every_episode_with_a_reason(tmp_path):
+    root = tmp_path / "json_2.1.0"
+    good = "pick_and_place_simple-Apple-None-Desk-307"
+    write_traj(root, "train", good, "trial_T1", make_traj(SIMPLE))
+    write_traj(root, "train", good, "trial_T2", "{broken")
+    (root / "train" / good / "trial_T3").mkdir()
+    os.symlink("trial_T4", root / "train" / good / "trial_T4")  # a symlink loop
+    write_traj(root, "train", good, "trial_T5", make_traj(SIMPLE, task_type="pick_two_obj_and_place"))
+    write_traj(root, "valid_seen", good, "trial_T1", make_traj(SIMPLE))  # same trial id again
+    write_traj(root, "train", "pick_two_obj_and_place-Apple-None-Desk-307", "trial_T6", make_traj(SIMPLE))  # not selected
+    (root / "train" / "README.txt").write_text("not an episode")
+    test_file = {"scene": {"scene_num": 1}, "task_id": "trial_T7", "turk_annotations": {"anns": []}}
+    (root / "tests_seen" / "trial_T7").mkdir(parents=True)
+    (root / "tests_seen" / "trial_T7" / "traj_data.json").write_text(json.dumps(test_file))
+    scans = list(walk_episodes(tmp_path, splits=ALL_SPLITS, check_frames=False))
+    statuses = {s.episode_id: s.status for s in scans}
+    assert statuses == {
+        f"tests_seen/trial_T7": "no_plan",
+        f"train/{good}/trial_T1": "ok",
+        f"train/{good}/trial_T2": "bad_json",
+        f"train/{good}/trial_T3": "missing_json",
+        f"train/{good}/trial_T4": "unreadable",
+        f"train/{good}/trial_T5": "task_type_mismatch",
+        f"valid_seen/{good}/trial_T1": "duplicate_trial",
+    }
+    assert [s.episode_id for s in scans] == sorted(statuses)
+    ok = scans[1]
+    assert ok.pair is not None and ok.traj_sha256 and not ok.frames_present and ok.message == ""
+    assert all(s.message for s in scans if s.status != "ok")
+    assert [s.status for s in walk_episodes(tmp_path, splits=("train",), check_frames=False)][:1] == ["ok"]
+
+
+# --- frames --------------------------------------------------------------------------------------------------------
+
+
+def write_frame(path, size=300, value=(10, 20, 30)):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image = np.zeros((size, size, 3), np.uint8)
+    image[:] = value  # BGR on disk
+    assert cv2.imwrite(str(path), image)
+
+
+def test_frame_names_map_to_files_on_disk(tmp_path):
+    assert frame_file_name("000000047.png", None) == "000000047.jpg"
+    assert frame_file_name("000000047.png", tmp_path) == "000000047.jpg"  # nothing there: the download's name
+    write_frame(tmp_path / "000000047.png")
+    assert frame_file_name("000000047.png", tmp_path) == "000000047.png"
+    write_frame(tmp_path / "000000047.jpg")
+    assert frame_file_name("000000047.png", tmp_path) == "000000047.jpg"
+
+
+def test_walk_checks_only_the_two_frames(tmp_path):
+    root = tmp_path / "full_2.1.0"
+    path = write_traj(root, "train", "pick_and_place_simple-Apple-None-Desk-307", "trial_T1", make_traj(SIMPLE))
+    (scan,) = walk_episodes(tmp_path, check_frames=True)
+    assert scan.status == "missing_frame" and "raw_images" in scan.message
+    raw = path.parent / "raw_images"
+    pair = scan.pair
+    write_frame(raw / ("%09d.jpg" % pair.target_image_index))
+    write_frame(raw / ("%09d.png" % pair.destination_image_index))  # .png accepted; the rest of raw_images pruned
+    (scan,) = walk_episodes(tmp_path, check_frames=True)
+    assert scan.status == "ok" and scan.frames_present
+    assert scan.pair.destination_image == "%09d.png" % pair.destination_image_index
+    assert frame_path(scan.pair.episode, pair.target_image_index) == raw / ("%09d.jpg" % pair.target_image_index)
+    (raw / ("%09d.jpg" % pair.target_image_index)).write_bytes(b"")
+    (scan,) = walk_episodes(tmp_path, check_frames=True)
+    assert scan.status == "bad_frame" and scan.frames_present
+    (scan,) = walk_episodes(tmp_path, check_frames=False)
+    assert scan.status == "ok"
+
+
+def test_load_frame(tmp_path):
+    write_frame(tmp_path / "a.png", value=(10, 20, 30))
+    image = load_frame(tmp_path / "a.png")
+    assert image.shape == (300, 300, 3) and image.dtype == np.uint8 and tuple(image[0, 0]) == (30, 20, 10)  # RGB
+    write_frame(tmp_path / "big.png", size=600)
+    assert load_frame(tmp_path / "big.png").shape == (300, 300, 3)
+    cv2.imwrite(str(tmp_path / "wide.png"), np.zeros((300, 400, 3), np.uint8))
+    (tmp_path / "empty.jpg").write_bytes(b"")
+    (tmp_path / "corrupt.jpg").write_bytes(b"\xff\xd8 not really a jpeg")
+    for name, reason in [("wide.png", "bad_frame_size"), ("empty.jpg", "bad_frame"), ("corrupt.jpg", "bad_frame"), ("none.jpg", "missing_frame")]:
+        with pytest.raises(EpisodeError) as error:
+            load_frame(tmp_path / name)
+        assert error.value.reason == reason and name in error.value.message
+
+
+# --- the real files ------------------------------------------------------------------------------------------------
+
+
+def independent_extraction(traj_path):
+    """Pair, frames and boxes from the raw JSON with plain loops and run geometry (no decoded pixels)."""
+    data = json.loads(traj_path.read_text())
+    pddl = data["pddl_params"]
+    wanted = pddl["object_target"] + ("Sliced" if pddl["object_sliced"] else "")
+
+    def type_of(object_id):
+        parts = object_id.split("|")
+        if len(parts) == 5:
+            name = parts[4]
+            while name and name[-1].isdigit():
+                name = name[:-1]
+            return name[:-1] if name.endswith("_") else name
+        return parts[0]
+
+    def run_box(runs):
+        x1 = y1 = 10**9
+        x2 = y2 = -1
+        for start, length in runs:
+            end = start + length - 1
+            first_row, last_row = start // 300, end // 300
+            if first_row == last_row:
+                cols = (start % 300, end % 300)
+            else:
+                cols = (0, 299)
+            x1, x2 = min(x1, cols[0]), max(x2, cols[1])
+            y1, y2 = min(y1, first_row), max(y2, last_row)
+        return [float(x1), float(y1), float(x2 + 1), float(y2 + 1)]
+
+    found, holding = None, None
+    for low_idx, action in enumerate(data["plan"]["low_actions"]):
+        api = action["api_action"]
+        if api["action"] == "PickupObject":
+            holding = (low_idx, action) if type_of(api["objectId"]) == wanted else None
+        elif api["action"] == "PutObject" and holding and holding[1]["api_action"]["objectId"] == api["objectId"]:
+            found, holding = (holding, (low_idx, action)), None
+    if found is None:
+        return None
+    (pick_low, pick), (put_low, put) = found
+    first = min(k for k, image in enumerate(data["images"]) if image["low_idx"] == pick_low)
+    last = max(k for k, image in enumerate(data["images"]) if image["low_idx"] == put_low)
+    return {
+        "scene": data["scene"]["scene_num"],
+        "object_type": type_of(pick["api_action"]["objectId"]),
+        "receptacle_type": type_of(put["api_action"]["receptacleObjectId"]),
+        "target_image": "%09d.jpg" % first,
+        "destination_image": "%09d.jpg" % last,
+        "target_box": run_box(pick["discrete_action"]["args"]["mask"]),
+        "destination_box": run_box(put["discrete_action"]["args"]["mask"]),
+        "n_instructions": len(data["turk_annotations"]["anns"]),
+        "parent_target": pddl["parent_target"],
+        "sliced": pddl["object_sliced"],
+    }
+
+
+@needs_real
+def test_real_episodes_match_an_independent_extraction():
+    scans = list(walk_episodes(REAL_ROOT, check_frames=False))
+    assert len(scans) == 1034 + 46 + 30
+    no_pair = 0
+    for scan in scans:
+        expected = independent_extraction(scan.traj_path)
+        if expected is None:
+            no_pair += 1
+            assert scan.status == "no_pickup_put_pair" and expected is None and scan.alfred_split == "train"
+            assert scan.episode.object_sliced
+            continue
+        assert scan.status == "ok", scan.message
+        record = scan_record(scan)
+        for key in ("scene", "object_type", "receptacle_type", "target_image", "destination_image", "target_box", "destination_box", "n_instructions"):
+            assert record[key] == expected[key], (scan.episode_id, key)
+        assert record["receptacle_type"] == expected["parent_target"]
+    assert no_pair == 22
+
+
+@needs_real
+def test_real_masks_agree_with_point_and_bbox():
+    for scan in walk_episodes(REAL_ROOT, check_frames=False):
+        if scan.pair is None:
+            continue
+        for interaction, box in ((scan.pair.pickup, scan.pair.target_box), (scan.pair.put, scan.pair.destination_box)):
+            mask = decode_rle(interaction.mask_rle)
+            x, y = interaction.point
+            assert mask[y, x], scan.episode_id
+            bx1, by1, bx2, by2 = interaction.bbox  # x2 inclusive, y one row lower than the mask
+            assert box == (bx1, by1 - 1, bx2 + 1, by2), scan.episode_id

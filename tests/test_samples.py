@@ -1,0 +1,147 @@
+"""Sampling within one split: balance, thresholds, truthful negatives, no repeats, evenness, determinism."""
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from alfredfc.build.samples import PairCandidates, SampleConfig, make_samples, sample_capacity
+
+OBJECT_TYPES = ("Apple", "Mug", "Book", "CellPhone", "Pencil", "Vase")
+RECEPTACLE_TYPES = ("CounterTop", "Desk", "Shelf", "SinkBasin", "Sofa")
+
+
+def make_pool(n_pairs: int, seed: int = 0, split_of=lambda i: "train", scene_of=lambda i: 1 + i % 7,
+              instructions: int = 3) -> list[PairCandidates]:
+    """Pairs with random region IoUs (some positive, many negative, some in the unused band)."""
+    rng = np.random.default_rng(seed)
+    pairs, next_row = [], 0
+    for index in range(n_pairs):
+        frames = []
+        for _ in range(2):
+            n = int(rng.integers(4, 16))
+            ious = rng.choice([0.0, 0.05, 0.2, 0.3, 0.45, 0.69, 0.7, 0.85], size=n)
+            ious[0] = 0.9  # at least one clear hit per frame
+            frames += [np.arange(next_row, next_row + n), ious]
+            next_row += n
+        split = split_of(index)
+        pairs.append(PairCandidates(
+            pair_index=index,
+            episode=f"{split}/pick_and_place_simple-x-{index}/trial_{index:04d}",
+            alfred_split=split,
+            scene=scene_of(index),
+            object_type=OBJECT_TYPES[index % len(OBJECT_TYPES)],
+            receptacle_type=RECEPTACLE_TYPES[(index // 2) % len(RECEPTACLE_TYPES)],
+            instructions=tuple((k, f"put object {index} away, version {k}") for k in range(instructions)),
+            target_rows=frames[0], target_ious=frames[1], destination_rows=frames[2], destination_ious=frames[3],
+        ))
+    return pairs
+
+
+def _make(pairs, size, seed=0, config=SampleConfig(), split="train"):
+    return make_samples(pairs, split, size, config, np.random.default_rng(seed))
+
+
+def _iou_lookup(pairs):
+    lookup = {}
+    for pair in pairs:
+        lookup.update(zip(pair.target_rows.tolist(), pair.target_ious.tolist()))
+        lookup.update(zip(pair.destination_rows.tolist(), pair.destination_ious.tolist()))
+    return lookup
+
+
+def test_balanced_and_full_size():
+    samples = _make(make_pool(60), 300)
+    assert len(samples) == 300
+    assert sum(s.y for s in samples) == 150
+    assert [s.sample_id for s in samples] == sorted(s.sample_id for s in samples)
+
+
+def test_labels_follow_thresholds_and_kinds():
+    pairs = make_pool(60)
+    by_episode = {p.episode: p for p in pairs}
+    ious = _iou_lookup(pairs)
+    for s in _make(pairs, 300):
+        assert s.target_iou == pytest.approx(ious[s.target_region])
+        assert s.destination_iou == pytest.approx(ious[s.destination_region])
+        for iou in (s.target_iou, s.destination_iou):
+            assert iou >= 0.7 or iou <= 0.3  # the unused band never appears
+        assert s.y == (s.y_targ and s.y_dest)
+        image_pair = by_episode[s.episode]
+        assert s.target_region in image_pair.target_rows and s.destination_region in image_pair.destination_rows
+        if s.negative_kind in ("none", "region"):
+            assert s.instruction_episode == s.episode
+            assert s.y_targ == (s.target_iou >= 0.7) and s.y_dest == (s.destination_iou >= 0.7)
+        if s.negative_kind == "none":
+            assert s.y == 1
+        elif s.negative_kind == "region":
+            assert sorted((s.y_targ, s.y_dest)) == [0, 1]
+        else:
+            assert s.y_targ == s.y_dest == 0
+            other = by_episode[s.instruction_episode]
+            assert other.object_type != image_pair.object_type
+            assert other.receptacle_type != image_pair.receptacle_type
+            assert dict(other.instructions)[s.repeat_idx] == s.instruction
+            region_ious = sorted((s.target_iou >= 0.7, s.destination_iou >= 0.7))
+            assert region_ious == ([True, True] if s.negative_kind == "instruction" else [False, True])
+
+
+def test_negative_kinds_drawn_in_proportion():
+    kinds = Counter(s.negative_kind for s in _make(make_pool(200), 1800) if not s.y)
+    assert set(kinds) == {"region", "instruction", "both"}
+    for count in kinds.values():
+        assert 0.25 < count / 900 < 0.42
+    only_region = SampleConfig(negative_kinds={"region": 1.0})
+    assert {s.negative_kind for s in _make(make_pool(30), 100, config=only_region) if not s.y} == {"region"}
+
+
+def test_no_triple_twice_and_spread_evenly_over_instructions():
+    samples = _make(make_pool(50), 400)  # 150 instructions: each used 2 or 3 times
+    triples = Counter((s.instruction, s.target_region, s.destination_region) for s in samples)
+    assert max(triples.values()) == 1
+    assert len({s.sample_id for s in samples}) == len(samples)
+    per_instruction = Counter((s.instruction_episode, s.repeat_idx) for s in samples)
+    assert len(per_instruction) == 150
+    assert max(per_instruction.values()) - min(per_instruction.values()) <= 1
+
+
+def test_deterministic_for_a_seed_and_ids_independent_of_split():
+    pairs = make_pool(40)
+    first = _make(pairs, 200, seed=5)
+    assert first == _make(list(reversed(pairs)), 200, seed=5)
+    assert first != _make(pairs, 200, seed=6)
+    as_val = _make(pairs, 200, seed=5, split="val")
+    assert [s.sample_id for s in as_val] == [s.sample_id for s in first]
+    assert {s.split for s in as_val} == {"val"}
+
+
+def test_small_pool_gives_fewer_balanced_samples_without_repeats():
+    config = SampleConfig(max_positives_per_instruction=1)
+    pairs = make_pool(4, instructions=1)
+    samples = _make(pairs, 1000, config=config)
+    assert sum(s.y for s in samples) == 4  # one positive per instruction
+    assert len(samples) == 8  # and as many negatives
+    assert len({(s.instruction, s.target_region, s.destination_region) for s in samples}) == 8
+    assert sum(sample_capacity(p, config) for p in pairs) == 8
+
+
+def test_pairs_without_positive_regions_make_nothing():
+    pairs = make_pool(6)
+    no_hits = [PairCandidates(**{**vars(p), "target_ious": np.minimum(p.target_ious, 0.5)}) for p in pairs]
+    assert _make(no_hits, 100) == ()
+    assert sample_capacity(no_hits[0], SampleConfig()) == 0
+
+
+def test_config_from_recipe_and_validation():
+    config = SampleConfig.from_recipe({"positive_iou": 0.75, "negative_kinds": {"region": 1, "both": 1}})
+    assert config.positive_iou == 0.75 and config.negative_kinds == {"region": 1.0, "both": 1.0}
+    assert config.negative_iou == 0.3 and config.balance_ratio == 1.0
+    with pytest.raises(ValueError, match="unknown key"):
+        SampleConfig.from_recipe({"positive": 0.7})
+    with pytest.raises(ValueError, match="negative_kinds"):
+        SampleConfig(negative_kinds={"caption": 1.0})
+    with pytest.raises(ValueError, match="negative_iou"):
+        SampleConfig(positive_iou=0.3, negative_iou=0.5)
+    with pytest.raises(ValueError, match="same length"):
+        PairCandidates(0, "e", "train", 1, "Apple", "Desk", ((0, "x"),), np.arange(3), np.zeros(2), np.arange(1),
+                       np.zeros(1))

@@ -1,0 +1,102 @@
+"""`alfredfc scan` and `alfredfc manifest` end to end, on the real json_2.1.0 files when ../shared/alfred exists."""
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from alfredfc.cli import main
+from alfredfc.paths import MANIFESTS_DIR
+
+REAL_ROOT = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
+needs_real = pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
+SHIPPED_MANIFEST = MANIFESTS_DIR / "alfred-json_2.1.0-pick_and_place_simple.jsonl"
+
+
+def scan_json(capsys, *args):
+    assert main(["scan", "--json", *args]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def copy_episodes(destination_root, count):
+    """The first ``count`` real train pick_and_place_simple trial folders, copied in the real layout."""
+    trials = sorted((REAL_ROOT / "train").glob("pick_and_place_simple-*/*/traj_data.json"))[:count]
+    copies = []
+    for traj in trials:
+        target = destination_root / "train" / traj.parent.parent.name / traj.parent.name
+        target.mkdir(parents=True)
+        shutil.copy(traj, target / "traj_data.json")
+        copies.append(target)
+    return copies
+
+
+@needs_real
+def test_scan_reports_the_real_counts(capsys, tmp_path):
+    report = scan_json(capsys, "--alfred-root", str(REAL_ROOT), "--jsonl", str(tmp_path / "episodes.jsonl"))
+    counts = {split: (c["episodes"], c["pairs"], c["instructions"], c["frames_present"]) for split, c in report["splits"].items()}
+    assert counts == {"train": (1034, 1012, 3178, 0), "valid_seen": (46, 46, 142, 0), "valid_unseen": (30, 30, 100, 0)}
+    assert report["splits"]["train"]["rejects"] == {"no_pickup_put_pair": 22}
+    assert report["unusable_splits"] == {s: {"trajectories": 2, "rejects": {"no_plan": 2}} for s in ("tests_seen", "tests_unseen")}
+    assert report["manifest"]["matching"] == 1110 and not report["manifest"]["missing"] and not report["manifest"]["modified"]
+    lines = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert len(lines) == 1110 + 4
+    ok = [line for line in lines if line["status"] == "ok"]
+    assert len(ok) == 1088 and sum(line["n_instructions"] for line in ok) == 3178 + 142 + 100
+    assert all(line["target_image"].endswith(".jpg") and len(line["target_box"]) == 4 for line in ok)
+    assert main(["scan", "--alfred-root", str(REAL_ROOT.parent)]) == 0  # the parent folder, text output
+    text = capsys.readouterr().out
+    assert "1034" in text and "3178" in text and "no_pickup_put_pair" in text and "1110 matching" in text
+
+
+@needs_real
+def test_manifest_command_reproduces_the_shipped_manifest(tmp_path, capsys):
+    out = tmp_path / "manifest.jsonl"
+    assert main(["manifest", "--alfred-root", str(REAL_ROOT), "--out", str(out)]) == 0
+    assert out.read_bytes() == SHIPPED_MANIFEST.read_bytes()
+
+
+@needs_real
+def test_scan_reports_missing_modified_and_unlisted_episodes(tmp_path, capsys):
+    root = tmp_path / "json_2.1.0"
+    first, second, third, fourth = copy_episodes(root, 4)
+    manifest = tmp_path / "manifest.jsonl"
+    shutil.move(fourth, tmp_path / "later")
+    assert main(["manifest", "--alfred-root", str(root), "--out", str(manifest)]) == 0
+    assert "wrote 3 trajectories" in capsys.readouterr().out
+    shutil.rmtree(first)
+    (second / "traj_data.json").write_bytes((second / "traj_data.json").read_bytes() + b"\n")
+    shutil.move(tmp_path / "later", fourth)
+    report = scan_json(capsys, "--alfred-root", str(tmp_path), "--manifest", str(manifest))
+    as_id = lambda trial: f"train/{trial.parent.name}/{trial.name}"
+    assert report["manifest"]["matching"] == 1
+    assert report["manifest"]["missing"] == [as_id(first)]
+    assert report["manifest"]["modified"] == [as_id(second)]
+    assert report["manifest"]["unlisted"] == [as_id(fourth)]
+    shipped = scan_json(capsys, "--alfred-root", str(tmp_path))
+    assert shipped["manifest"]["matching"] == 2 and shipped["manifest"]["modified"] == [as_id(second)]
+    assert len(shipped["manifest"]["missing"]) == 1110 - 3 and as_id(first) in shipped["manifest"]["missing"]
+
+
+@needs_real
+def test_scan_counts_frames_present(tmp_path, capsys):
+    (trial,) = copy_episodes(tmp_path / "full_2.1.0", 1)
+    jsonl = tmp_path / "episodes.jsonl"
+    report = scan_json(capsys, "--alfred-root", str(tmp_path), "--jsonl", str(jsonl))
+    assert report["splits"]["train"]["frames_present"] == 0 and report["splits"]["train"]["rejects"] == {}
+    record = json.loads(jsonl.read_text())
+    for name in (record["target_image"], record["destination_image"]):
+        (trial / "raw_images").mkdir(exist_ok=True)
+        assert cv2.imwrite(str(trial / "raw_images" / name), np.full((300, 300, 3), 128, np.uint8))
+    report = scan_json(capsys, "--alfred-root", str(tmp_path), "--check-frames")
+    assert report["splits"]["train"]["frames_present"] == 1 and report["splits"]["train"]["rejects"] == {}
+    (trial / "raw_images" / record["destination_image"]).unlink()
+    report = scan_json(capsys, "--alfred-root", str(tmp_path), "--check-frames")
+    assert report["splits"]["train"]["rejects"] == {"missing_frame": 1} and report["splits"]["train"]["pairs"] == 1
+
+
+def test_scan_of_a_folder_without_alfred_names_it(tmp_path, capsys):
+    assert main(["scan", "--alfred-root", str(tmp_path)]) == 2
+    assert str(tmp_path) in capsys.readouterr().err

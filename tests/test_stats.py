@@ -1,0 +1,100 @@
+"""``alfredfc stats``: every figure matches a count made independently from the output files."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from alfredfc.cli import main
+from alfredfc.inspect.text import text_stats, words
+from test_validate import write_contract_dataset
+
+ALFRED_JSON = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return write_contract_dataset(tmp_path_factory.mktemp("out") / "OUT", seed=1)
+
+
+def _lines(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _stats_json(argv, capsys) -> dict:
+    assert main(argv + ["--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_tokenisation_counts_words_not_punctuation_or_case():
+    assert words("Put the TV's remote on the table, then... go!") == ["put", "the", "tv's", "remote", "on", "the",
+                                                                      "table", "then", "go"]
+    stats = text_stats([["Pick up the mug.", "put mug down"], ["the Mug"]])
+    assert (stats.image_pairs, stats.instructions, stats.total_words, stats.vocabulary) == (2, 3, 9, 6)
+    assert stats.mean_words == pytest.approx(3.0)
+
+
+def test_stats_match_counts_recomputed_from_the_files(dataset, capsys):
+    stats = _stats_json(["stats", str(dataset)], capsys)
+    pairs = _lines(dataset / "pairs.jsonl")
+    texts = [i["text"] for p in pairs for i in p["instructions"]]
+    tokens = [t for text in texts for t in re.findall(r"[a-z0-9']+", text.lower())]
+    assert stats["text"]["image_pairs"] == len(pairs)
+    assert stats["text"]["instructions"] == len(texts)
+    assert stats["text"]["total_words"] == len(tokens)
+    assert stats["text"]["vocabulary"] == len(set(tokens))
+    iou = np.load(dataset / "regions" / "iou.npy")
+    frame = np.load(dataset / "regions" / "frame.npy")
+    pair_of_row = np.load(dataset / "regions" / "pair_index.npy")
+    by_episode = {p["episode"]: p for p in pairs}
+    for split_stats in stats["splits"]:
+        split = split_stats["split"]
+        samples = _lines(dataset / "samples" / f"{split}.jsonl")
+        assert stats["samples_per_split"][split] == split_stats["samples"] == len(samples)
+        assert split_stats["kinds"] == {k: sum(s["negative_kind"] == k for s in samples)
+                                        for k in ("none", "region", "instruction", "both")}
+        split_pairs = [by_episode[e] for e in {s["episode"] for s in samples}]
+        assert split_stats["image_pairs"] == len(split_pairs)
+        assert split_stats["object_types"] == dict(Counter(p["object_type"] for p in split_pairs))
+        assert split_stats["receptacle_types"] == dict(Counter(p["receptacle_type"] for p in split_pairs))
+        assert split_stats["mask_methods"] == dict(Counter(p["mask_method"] for p in split_pairs))
+        rows = np.isin(pair_of_row, [p["pair_index"] for p in split_pairs])
+        for code, name in enumerate(("target", "destination")):
+            expected = np.histogram(iou[rows & (frame == code)], bins=np.linspace(0, 1, 11))[0]
+            assert split_stats["iou_histograms"][name] == expected.tolist()
+            per_image = Counter(int(n) for n in np.bincount(pair_of_row[rows & (frame == code)])
+                                [[p["pair_index"] for p in split_pairs]])
+            assert split_stats["regions_per_image"][name] == {str(k): v for k, v in per_image.items()}
+
+
+def test_text_report_and_plots(dataset, tmp_path, capsys):
+    assert main(["stats", str(dataset), "--plot", str(tmp_path / "plots")]) == 0
+    report = capsys.readouterr().out
+    assert "vocabulary size" in report and "[test]" in report and "candidate IoU histogram" in report
+    charts = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert "samples_by_kind.png" in charts and len(charts) == 7
+    assert all((tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for name in charts)
+
+
+def test_out_and_alfred_root_are_exclusive(dataset, capsys):
+    assert main(["stats"]) == 2
+    assert main(["stats", str(dataset), "--alfred-root", str(dataset)]) == 2
+
+
+@pytest.mark.skipif(not ALFRED_JSON.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
+def test_alfred_root_counts_the_goal_instructions_of_episodes_with_a_pair(capsys):
+    stats = _stats_json(["stats", "--alfred-root", str(ALFRED_JSON)], capsys)
+    # README of shared/alfred: 1034 + 46 + 30 pick_and_place_simple trajectories, 22 train ones have no pair
+    assert stats["image_pairs"] == 1034 + 46 + 30 - 22
+    from alfredfc.alfred.walk import walk_episodes
+
+    kept = [s.traj_path for s in walk_episodes(ALFRED_JSON, check_frames=False) if s.pair is not None]
+    texts = [a["task_desc"] for path in kept for a in json.loads(path.read_text())["turk_annotations"]["anns"]]
+    tokens = [t for text in texts for t in re.findall(r"[a-z0-9]+(?:'[a-z0-9]+)*", text.lower())]
+    assert (stats["instructions"], stats["total_words"], stats["vocabulary"]) == (len(texts), len(tokens),
+                                                                                  len(set(tokens)))
