@@ -1,7 +1,8 @@
 """Detect-stage speed against the bare model forward and a naive torchvision loop, on the same frames, one run.
 
-naive:  one image at a time under torch.no_grad(), ``model([image])`` for the detections, then a second
-        transform + backbone pass to pool the detected boxes through fc6 (the obvious way to get features).
+naive:  the same torchvision model and weights in the default memory format, one image at a time under
+        torch.no_grad(), ``model([image])`` for the detections, then a second transform + backbone pass to
+        pool the detected boxes through fc6 (the obvious way to get features).
 bare:   ``model(batch)`` under inference mode with the stage's settings (detections only, no features).
 stage:  ``RegionDetector.detect`` (one backbone pass, batched, features pooled from the same FPN maps).
 
@@ -59,6 +60,13 @@ def naive_loop(model, frames: list[np.ndarray]) -> list[FrameRegions]:
                 vectors.numpy(), box_geometry(detection["boxes"].numpy(), frame.shape[1], frame.shape[0]),
             ))
     return results
+
+
+def plain_torchvision_model(config: DetectorConfig):
+    """The same torchvision model and weights, in the default memory format, as a user would run it."""
+    model = load_detector(config).model
+    model.backbone.to(memory_format=torch.contiguous_format)
+    return model
 
 
 def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:
@@ -124,7 +132,7 @@ def main() -> None:
         rpn_post_nms_top_n=args.naive_proposals, batch_size=1,
     )
     same_settings = naive_config == dataclasses.replace(config, batch_size=1)
-    naive_model = detector.model if same_settings else load_detector(naive_config).model
+    naive_model = plain_torchvision_model(naive_config)
     frames = synthetic_frames(args.frames, seed=0)
 
     warm = frames[: min(2, len(frames))]  # first calls pay one-off allocation costs

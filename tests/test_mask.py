@@ -53,7 +53,8 @@ def _scene(seed: int = 0, placed_center=(200, 128)):
     put_first = _draw_held(put_view.copy())
     held = np.all(put_first == (30, 180, 230), axis=2)
     truth = np.zeros((SIZE, SIZE), np.uint8)
-    cv2.circle(truth, placed_center, 18, 1, -1)  # bottom part on the table, top part over the wall
+    if placed_center is not None:
+        cv2.circle(truth, placed_center, 18, 1, -1)  # bottom part on the table, top part over the wall
     after = put_view.copy()
     after[truth.astype(bool)] = (40, 160, 40)
 
@@ -123,9 +124,9 @@ def test_estimate_without_pickup_frames_when_apart():
 
 
 def test_nothing_placed_is_mask_not_found():
-    inputs, _ = _scene()
+    inputs, _ = _scene(placed_center=None)  # the held object leaves the view, nothing appears
     with pytest.raises(EpisodeError) as error:
-        mask_placed_object(replace(inputs, after_place=inputs.put_block_first))
+        mask_placed_object(inputs)
     assert error.value.reason == "mask_not_found" and "synthetic test scene" in error.value.message
 
 

@@ -10,19 +10,14 @@ import pytest
 
 from alfredfc.cli import main
 from alfredfc.inspect.validate import validate_dataset
-from test_validate import write_contract_dataset
 
 SPLITS = ("train", "val", "test")
 
 
-@pytest.fixture(scope="module")
-def pristine(tmp_path_factory) -> Path:
-    return write_contract_dataset(tmp_path_factory.mktemp("out") / "OUT", seed=0)
-
-
 @pytest.fixture
-def dataset(pristine, tmp_path) -> Path:
-    return Path(shutil.copytree(pristine, tmp_path / "OUT"))
+def dataset(built_dataset, tmp_path) -> Path:
+    """A copy: ``split`` rewrites in place and the session's build must stay as built."""
+    return Path(shutil.copytree(built_dataset, tmp_path / "OUT"))
 
 
 def _samples(out: Path, folder: str = "samples") -> dict[str, list[dict]]:
@@ -36,7 +31,8 @@ def _episodes(samples: dict[str, list[dict]]) -> dict[str, set[str]]:
 
 def test_same_seed_reproduces_the_stored_samples(dataset):
     before = {split: (dataset / "samples" / f"{split}.jsonl").read_bytes() for split in SPLITS}
-    assert main(["split", str(dataset), "--seed", "0"]) == 0
+    seed = json.loads((dataset / "manifest.json").read_text())["seed"]
+    assert main(["split", str(dataset), "--seed", str(seed)]) == 0
     assert {split: (dataset / "samples" / f"{split}.jsonl").read_bytes() for split in SPLITS} == before
 
 
@@ -68,7 +64,8 @@ def test_sizes_and_group_by_scene(dataset):
     new = _samples(dataset)
     assert {split: len(rows) for split, rows in new.items()} == {"train": 20, "val": 6, "test": 10}
     manifest = json.loads((dataset / "manifest.json").read_text())
-    assert manifest["recipe"]["split"] == {"sizes": {"train": 20, "val": 6, "test": 10}, "group_by": "scene"}
+    assert manifest["recipe"]["split"]["sizes"] == {"train": 20, "val": 6, "test": 10}
+    assert manifest["recipe"]["split"]["group_by"] == "scene"
     pairs = {p["episode"]: p for p in map(json.loads, (dataset / "pairs.jsonl").read_text().splitlines())}
     scenes = {split: {pairs[row["episode"]]["scene"] for row in rows} for split, rows in new.items()}
     assert not (scenes["train"] & scenes["val"] or scenes["train"] & scenes["test"] or scenes["val"] & scenes["test"])

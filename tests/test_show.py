@@ -9,14 +9,8 @@ import pytest
 from alfredfc.build.write import read_jsonl
 from alfredfc.cli import main
 from alfredfc.inspect.show import BLUE, GAP, ORANGE, RED
-from test_validate import write_contract_dataset
 
 SCALE = 2  # render_sample's default for one sample
-
-
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    return write_contract_dataset(tmp_path_factory.mktemp("out") / "OUT", seed=3)
 
 
 def _top_edge_colour(image: np.ndarray, box, x_offset: int) -> tuple[int, int, int]:
@@ -33,30 +27,30 @@ def _sample_and_pair(out, frame: str):
 
 
 @pytest.mark.parametrize("frame", ["target", "destination"])
-def test_boxes_are_drawn_where_the_data_puts_them(dataset, tmp_path, frame):
-    sample, pair = _sample_and_pair(dataset, frame)
+def test_boxes_are_drawn_where_the_data_puts_them(built_dataset, tmp_path, frame):
+    sample, pair = _sample_and_pair(built_dataset, frame)
     png = tmp_path / "sample.png"
-    assert main(["show", str(dataset), sample["sample_id"], "--out", str(png)]) == 0
+    assert main(["show", str(built_dataset), sample["sample_id"], "--out", str(png)]) == 0
     image = cv2.imread(str(png))
     assert image.shape[1] == 2 * 300 * SCALE + GAP and image.shape[0] > 300 * SCALE  # two frames and a caption
     offset = 0 if frame == "target" else 300 * SCALE + GAP
-    candidate = np.load(dataset / "regions" / "boxes.npy")[sample[f"{frame}_region"]]
+    candidate = np.load(built_dataset / "regions" / "boxes.npy")[sample[f"{frame}_region"]]
     assert _top_edge_colour(image, pair[f"{frame}_box"], offset) == (RED if frame == "target" else ORANGE)
     assert _top_edge_colour(image, candidate, offset) == BLUE
     caption = image[300 * SCALE:]
     assert (caption < 100).all(axis=2).sum() > 500  # dark text pixels on the white caption
 
 
-def test_grid_is_a_sheet_of_the_filtered_samples(dataset, tmp_path):
+def test_grid_is_a_sheet_of_the_filtered_samples(built_dataset, tmp_path):
     png = tmp_path / "grid.png"
-    assert main(["show", str(dataset), "--grid", "4", "--split", "test", "--kind", "none", "--out", str(png)]) == 0
+    assert main(["show", str(built_dataset), "--grid", "4", "--split", "test", "--kind", "none", "--out", str(png)]) == 0
     sheet = cv2.imread(str(png))
     tile_width = 2 * 300 + GAP
     assert sheet.shape[1] == 2 * (tile_width + GAP) and sheet.shape[0] > 2 * 300
 
 
-def test_unknown_sample_and_bad_arguments_fail_cleanly(dataset, tmp_path, capsys):
-    assert main(["show", str(dataset), "no-such-id", "--out", str(tmp_path / "x.png")]) == 1
+def test_unknown_sample_and_bad_arguments_fail_cleanly(built_dataset, tmp_path, capsys):
+    assert main(["show", str(built_dataset), "no-such-id", "--out", str(tmp_path / "x.png")]) == 1
     assert "no sample with sample_id 'no-such-id'" in capsys.readouterr().err
-    assert main(["show", str(dataset)]) == 2
+    assert main(["show", str(built_dataset)]) == 2
     assert not (tmp_path / "x.png").exists()

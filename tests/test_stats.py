@@ -12,14 +12,6 @@ import pytest
 
 from alfredfc.cli import main
 from alfredfc.inspect.text import text_stats, words
-from test_validate import write_contract_dataset
-
-ALFRED_JSON = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
-
-
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    return write_contract_dataset(tmp_path_factory.mktemp("out") / "OUT", seed=1)
 
 
 def _lines(path: Path) -> list[dict]:
@@ -39,22 +31,22 @@ def test_tokenisation_counts_words_not_punctuation_or_case():
     assert stats.mean_words == pytest.approx(3.0)
 
 
-def test_stats_match_counts_recomputed_from_the_files(dataset, capsys):
-    stats = _stats_json(["stats", str(dataset)], capsys)
-    pairs = _lines(dataset / "pairs.jsonl")
+def test_stats_match_counts_recomputed_from_the_files(built_dataset, capsys):
+    stats = _stats_json(["stats", str(built_dataset)], capsys)
+    pairs = _lines(built_dataset / "pairs.jsonl")
     texts = [i["text"] for p in pairs for i in p["instructions"]]
     tokens = [t for text in texts for t in re.findall(r"[a-z0-9']+", text.lower())]
     assert stats["text"]["image_pairs"] == len(pairs)
     assert stats["text"]["instructions"] == len(texts)
     assert stats["text"]["total_words"] == len(tokens)
     assert stats["text"]["vocabulary"] == len(set(tokens))
-    iou = np.load(dataset / "regions" / "iou.npy")
-    frame = np.load(dataset / "regions" / "frame.npy")
-    pair_of_row = np.load(dataset / "regions" / "pair_index.npy")
+    iou = np.load(built_dataset / "regions" / "iou.npy")
+    frame = np.load(built_dataset / "regions" / "frame.npy")
+    pair_of_row = np.load(built_dataset / "regions" / "pair_index.npy")
     by_episode = {p["episode"]: p for p in pairs}
     for split_stats in stats["splits"]:
         split = split_stats["split"]
-        samples = _lines(dataset / "samples" / f"{split}.jsonl")
+        samples = _lines(built_dataset / "samples" / f"{split}.jsonl")
         assert stats["samples_per_split"][split] == split_stats["samples"] == len(samples)
         assert split_stats["kinds"] == {k: sum(s["negative_kind"] == k for s in samples)
                                         for k in ("none", "region", "instruction", "both")}
@@ -72,8 +64,8 @@ def test_stats_match_counts_recomputed_from_the_files(dataset, capsys):
             assert split_stats["regions_per_image"][name] == {str(k): v for k, v in per_image.items()}
 
 
-def test_text_report_and_plots(dataset, tmp_path, capsys):
-    assert main(["stats", str(dataset), "--plot", str(tmp_path / "plots")]) == 0
+def test_text_report_and_plots(built_dataset, tmp_path, capsys):
+    assert main(["stats", str(built_dataset), "--plot", str(tmp_path / "plots")]) == 0
     report = capsys.readouterr().out
     assert "vocabulary size" in report and "[test]" in report and "candidate IoU histogram" in report
     charts = sorted(p.name for p in (tmp_path / "plots").iterdir())
@@ -81,19 +73,18 @@ def test_text_report_and_plots(dataset, tmp_path, capsys):
     assert all((tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for name in charts)
 
 
-def test_out_and_alfred_root_are_exclusive(dataset, capsys):
+def test_out_and_alfred_root_are_exclusive(built_dataset, capsys):
     assert main(["stats"]) == 2
-    assert main(["stats", str(dataset), "--alfred-root", str(dataset)]) == 2
+    assert main(["stats", str(built_dataset), "--alfred-root", str(built_dataset)]) == 2
 
 
-@pytest.mark.skipif(not ALFRED_JSON.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
-def test_alfred_root_counts_the_goal_instructions_of_episodes_with_a_pair(capsys):
-    stats = _stats_json(["stats", "--alfred-root", str(ALFRED_JSON)], capsys)
+def test_alfred_root_counts_the_goal_instructions_of_episodes_with_a_pair(shared_alfred, capsys):
+    stats = _stats_json(["stats", "--alfred-root", str(shared_alfred)], capsys)
     # README of shared/alfred: 1034 + 46 + 30 pick_and_place_simple trajectories, 22 train ones have no pair
     assert stats["image_pairs"] == 1034 + 46 + 30 - 22
     from alfredfc.alfred.walk import walk_episodes
 
-    kept = [s.traj_path for s in walk_episodes(ALFRED_JSON, check_frames=False) if s.pair is not None]
+    kept = [s.traj_path for s in walk_episodes(shared_alfred, check_frames=False) if s.pair is not None]
     texts = [a["task_desc"] for path in kept for a in json.loads(path.read_text())["turk_annotations"]["anns"]]
     tokens = [t for text in texts for t in re.findall(r"[a-z0-9]+(?:'[a-z0-9]+)*", text.lower())]
     assert (stats["instructions"], stats["total_words"], stats["vocabulary"]) == (len(texts), len(tokens),

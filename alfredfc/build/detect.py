@@ -7,7 +7,8 @@ fc6 + ReLU, the 1024-d vector the paper feeds to SHeFU. Boxes come back in frame
 Speed is set by the config, on purpose and recorded by ``describe()``: ``min_size``/``max_size`` (torchvision
 resizes every frame; 800 is its default, 300 is the ALFRED frame's own size), ``rpn_post_nms_top_n`` (proposals
 through the box head, 1000 by default), ``batch_size``. Thread counts are the caller's: this module never calls
-``torch.set_num_threads`` (the CLI does, from its flag); ``describe()`` records the count in effect.
+``torch.set_num_threads`` (the CLI does, from its flag); ``describe()`` records the count in effect. The backbone
+runs in channels_last memory format (about 1.5x faster convolutions on CPU, equal results to float rounding).
 """
 
 from __future__ import annotations
@@ -170,13 +171,14 @@ class RegionDetector:
             "rpn_post_nms_top_n": self.config.rpn_post_nms_top_n,
             "batch_size": self.config.batch_size,
             "device": str(self.device),
+            "memory_format": "channels_last",
             "torch_threads": torch.get_num_threads(),
         }
 
     def _backbone(self, frames: Sequence[np.ndarray]):
         tensors = [torch.from_numpy(f).to(self.device).permute(2, 0, 1).float().div_(255.0) for f in frames]
         image_list, _ = self.model.transform(tensors)
-        return image_list, self.model.backbone(image_list.tensors)
+        return image_list, self.model.backbone(image_list.tensors.contiguous(memory_format=torch.channels_last))
 
     def _pool(self, features, boxes: list[torch.Tensor], image_sizes) -> tuple[torch.Tensor, ...]:
         """ReLU(fc6) of each box (resized-image coordinates), from FPN maps already computed."""
@@ -239,6 +241,7 @@ def load_detector(config: DetectorConfig) -> RegionDetector:
         if isinstance(module, torch.nn.BatchNorm2d):
             module.eps = weights.batch_norm_eps
     model.eval().to(device)
+    model.backbone.to(memory_format=torch.channels_last)  # oneDNN's fast convolution layout; same results
     return RegionDetector(model, config, weights, device)
 
 

@@ -13,7 +13,8 @@ Two ways to find them:
   excludes the held object's pixels, while the placed object appears over the receptacle; so changed regions that
   overlap the receptacle mask are the placed object. The held object stays at the same place on screen whichever
   way the agent looks, so pixels that changed when the object was lifted (first vs last frame of the PickupObject
-  block, another view) and that look the same in the first put frame are the held object's and are left out.
+  block, another view; minus the object's place before the grasp, the PickupObject mask) and that look the same in
+  the first put frame are the held object's and are left out.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ FILLS = ("zeros", "mean", "inpaint")
 CHANGE_THRESHOLD = 28  # max channel difference that counts as a change (above JPEG noise of a still view)
 SAME_THRESHOLD = 20  # max channel difference between two views for a pixel to be the held object
 MIN_RECEPTACLE_OVERLAP = 0.25  # share of a changed region that must lie on the receptacle mask
-MIN_REGION_PIXELS = 12  # changed regions smaller than this are noise
+COLOUR_BIN = 16  # colour quantisation step when comparing with the colours around the held object
+MIN_REGION_PIXELS = 24  # changed regions smaller than this are noise (or the held outline)
 INPAINT_RADIUS = 3
 
 INSTANCE_MASKS_DIR = "instance_masks"  # replay outputs, beside raw_images/
@@ -52,6 +54,7 @@ class MaskInputs:
     receptacle_mask: np.ndarray  # bool, the decoded PutObject RLE (computed on put_block_first)
     pickup_first: np.ndarray | None = None  # first frame of the PickupObject block (the target frame)
     pickup_held: np.ndarray | None = None  # last frame of the PickupObject block: object held, same view
+    pickup_mask: np.ndarray | None = None  # bool, the decoded PickupObject RLE (the object before the grasp)
     instance_mask: np.ndarray | None = None  # replay instance mask of the after-place frame, as cv2.imread gives it
     color_to_object_id: dict[tuple[int, int, int], str] | None = None
     placed_object_id: str | None = None  # the PutObject's objectId
@@ -83,6 +86,7 @@ def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs
         receptacle_mask=decode_rle(pair.put.mask_rle),
         pickup_first=load_frame(frame_path(episode, pair.pickup.first_image)),
         pickup_held=load_frame(frame_path(episode, pair.pickup.last_image)),
+        pickup_mask=decode_rle(pair.pickup.mask_rle),
         instance_mask=read_instance_mask(instance_path) if replay else None,
         color_to_object_id=read_color_to_object_id(augmented_path) if replay else None,
         placed_object_id=pair.put.object_id,
@@ -130,25 +134,49 @@ def replay_mask(inputs: MaskInputs) -> np.ndarray:
 
 def estimate_mask(inputs: MaskInputs) -> np.ndarray:
     """The placed object's pixels from the PutObject block's frames and the receptacle mask (see module doc)."""
-    changed = _channel_difference(inputs.after_place, inputs.put_block_first) > CHANGE_THRESHOLD
-    changed = _open(changed)
+    changed = _open(_channel_difference(inputs.after_place, inputs.put_block_first) > CHANGE_THRESHOLD)
+    receptacle = inputs.receptacle_mask
     if inputs.pickup_first is not None and inputs.pickup_held is not None:
         lifted = _channel_difference(inputs.pickup_held, inputs.pickup_first) > CHANGE_THRESHOLD
+        if inputs.pickup_mask is not None:  # where the object was before the grasp is not where it is held
+            lifted &= ~inputs.pickup_mask
         same = _channel_difference(inputs.pickup_held, inputs.put_block_first) <= SAME_THRESHOLD
-        held = _open(lifted & same & ~inputs.receptacle_mask)
+        held = _open(lifted & same & ~receptacle)
         # its outline differs between the views (other backgrounds blend into it): widen it over the outline
-        changed &= ~cv2.dilate(held.astype(np.uint8), _KERNEL).astype(bool)
-    count, components, stats, _ = cv2.connectedComponentsWithStats(changed.astype(np.uint8), connectivity=8)
-    on_receptacle = np.bincount(components[inputs.receptacle_mask], minlength=count)
-    placed = np.zeros_like(changed)
+        held = cv2.dilate(held.astype(np.uint8), _KERNEL).astype(bool)
+        # where the held object was, the after-place frame shows what it hid: the scene, or the placed object
+        # when it was put right behind it (then often unchanged: the same object, the same colours); the
+        # scene's colours are those around the held object
+        behind = _open(held & ~_colours_around(held, inputs.put_block_first, inputs.after_place))
+        candidates = (changed & ~held) | behind
+        # the placed object is on, in, or standing on top of the receptacle, whose mask lacks what the held
+        # object hid
+        support, min_share = cv2.dilate((receptacle | held).astype(np.uint8), _REACH).astype(bool), 0.0
+    else:
+        # the held object's region changed too; it is never on the receptacle mask, the placed object mostly is
+        candidates, support, min_share = changed, receptacle, MIN_RECEPTACLE_OVERLAP
+    count, components, stats, _ = cv2.connectedComponentsWithStats(candidates.astype(np.uint8), connectivity=8)
+    on_support = np.bincount(components[support], minlength=count)
+    placed = np.zeros_like(candidates)
     for label in range(1, count):
         size = stats[label, cv2.CC_STAT_AREA]
-        if size >= MIN_REGION_PIXELS and on_receptacle[label] >= MIN_RECEPTACLE_OVERLAP * size:
+        if size >= MIN_REGION_PIXELS and on_support[label] > 0 and on_support[label] >= min_share * size:
             placed |= components == label
     if not placed.any():
         raise EpisodeError("mask_not_found",
                            f"{inputs.source}: no changed region of the put block lies on the receptacle")
     return _fill_holes(cv2.morphologyEx(placed.astype(np.uint8), cv2.MORPH_CLOSE, _KERNEL).astype(bool))
+
+
+def _colours_around(region: np.ndarray, around_from: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """Pixels of ``image`` whose colour occurs (within a bin) in ``around_from`` just outside ``region``."""
+    ring = cv2.dilate(region.astype(np.uint8), _CONTEXT).astype(bool) & ~region
+    bins = around_from[ring] // COLOUR_BIN
+    present = np.zeros((256 // COLOUR_BIN + 2,) * 3, dtype=bool)
+    for shift in np.ndindex(3, 3, 3):  # a neighbouring bin counts too: colours near a bin edge
+        present[tuple((bins + np.array(shift)).T)] = True
+    pixel_bins = image // COLOUR_BIN + 1
+    return present[pixel_bins[..., 0], pixel_bins[..., 1], pixel_bins[..., 2]]
 
 
 def fill_region(image: np.ndarray, mask: np.ndarray, fill: str = "zeros") -> np.ndarray:
@@ -196,6 +224,8 @@ def read_instance_mask(path: Path) -> np.ndarray:
 
 
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+_CONTEXT = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (21, 21))  # the ring around the held object
+_REACH = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))  # how far from the receptacle mask it may rest
 
 
 def _check_frames(inputs: MaskInputs) -> None:
@@ -205,9 +235,10 @@ def _check_frames(inputs: MaskInputs) -> None:
     for name, frame in frames.items():
         if frame is not None and frame.shape != shape:
             raise ValueError(f"{inputs.source}: {name} has shape {frame.shape}, after_place {shape}")
-    if inputs.receptacle_mask.shape != shape[:2] or inputs.receptacle_mask.dtype != bool:
-        raise ValueError(f"{inputs.source}: receptacle_mask must be bool {shape[:2]}, got "
-                         f"{inputs.receptacle_mask.dtype} {inputs.receptacle_mask.shape}")
+    for name in ("receptacle_mask", "pickup_mask"):
+        mask = getattr(inputs, name)
+        if mask is not None and (mask.shape != shape[:2] or mask.dtype != bool):
+            raise ValueError(f"{inputs.source}: {name} must be bool {shape[:2]}, got {mask.dtype} {mask.shape}")
 
 
 def _channel_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -123,7 +123,7 @@ def build(request: BuildRequest) -> BuildSummary:
 
     started = time.perf_counter()
     result = _split_and_sample(out, pairs, recipe)
-    rejects.extend(_sample_rejects(pairs, result))
+    rejects.extend(sample_rejects(pairs, result))
     seconds["split+samples"] = time.perf_counter() - started
 
     rejects.sort(key=lambda r: (r["episode"], r["stage"]))
@@ -402,7 +402,7 @@ def _split_and_sample(out: Path, pairs: list[dict], recipe: dict):
     return result
 
 
-def _sample_rejects(pairs: list[dict], result) -> list[dict]:
+def sample_rejects(pairs: list[dict], result) -> list[dict]:
     """Pairs that made it through detection but are in no sample, with why."""
     used = {s.episode for samples in result.samples.values() for s in samples}
     rejects = []

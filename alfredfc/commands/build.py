@@ -89,7 +89,7 @@ def format_summary(summary) -> str:
                  f"{'short':>6}")
     for split, counts in summary.counts.items():
         lines.append(f"{split:<6} {counts['samples']:>8} {counts['positives']:>6} {counts['negatives']:>6} "
-                     f"{counts['region']:>7} {counts['instruction']:>6} {counts['both']:>6} "
+                     f"{counts['negative_region']:>7} {counts['negative_instruction']:>6} {counts['negative_both']:>6} "
                      f"{summary.shortfalls[split]:>6}")
     recall = ", ".join(f"{frame} {share:.1%}" for frame, share in summary.recall.items())
     lines.append(f"ground truth found at IoU >= positive threshold: {recall}")

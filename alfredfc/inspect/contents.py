@@ -11,7 +11,6 @@ from alfredfc.build.write import read_jsonl, read_manifest
 
 SPLITS = ("train", "val", "test")
 REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")
-TARGET_FRAME, DESTINATION_FRAME = 0, 1
 
 
 @dataclass(frozen=True)
@@ -28,6 +27,9 @@ class Contents:
 
     def all_samples(self) -> list[dict]:
         return [row for split in SPLITS for row in self.samples[split]]
+
+    def rejects(self) -> list[dict]:
+        return read_jsonl(self.root / "rejects.jsonl")
 
 
 def samples_path(out: Path, split: str) -> Path:

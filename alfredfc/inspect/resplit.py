@@ -1,52 +1,33 @@
 """``alfredfc split``: new train/val/test splits of a finished output without re-running detection.
 
-It rebuilds the exact ``PairCandidates`` the build gave ``make_splits`` (pairs.jsonl instructions, region rows and
-regions/iou.npy) and re-runs ``make_splits`` with the manifest's recipe, a new seed and optionally new sizes or
-grouping. The previous split is kept: its sample files and manifest move to ``history/<n>/`` (n = 1, 2, ...), which
-the new manifest's checksums cover, so every earlier split stays reproducible and verifiable.
+It re-runs ``make_splits`` on exactly what the build gave it (``pair_candidates`` of pairs.jsonl and
+regions/iou.npy) with the manifest's recipe, a new seed and optionally new sizes or grouping, so the build's own
+seed reproduces its sample files byte for byte. The previous split is kept: its sample files, rejects.jsonl and
+manifest are copied to ``history/<n>/`` (n = 1, 2, ...) before being replaced, and the new manifest's checksums
+cover them, so every earlier split stays reproducible and verifiable.
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-from alfredfc.build.samples import PairCandidates, SampleConfig
+from alfredfc.build.pipeline import sample_rejects, pair_candidates, write_samples
+from alfredfc.build.samples import SampleConfig
 from alfredfc.build.split import SplitConfig, SplitResult, make_splits
 from alfredfc.build.write import file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic
-from alfredfc.inspect.contents import SPLITS, Contents, load_contents, load_region_array, samples_path
+from alfredfc.inspect.contents import SPLITS, load_contents, load_region_array, samples_path
 
 HISTORY_DIR = "history"
+SPLIT_STAGE = "samples"  # the rejects.jsonl stage that depends on the split
 
 
-def stored_candidates(contents: Contents) -> list[PairCandidates]:
-    """The sampling view of every stored pair, from pairs.jsonl and regions/iou.npy."""
-    iou = np.asarray(load_region_array(contents.root, "iou"))
-    candidates = []
-    for pair in contents.pairs:
-        (t_start, t_stop), (d_start, d_stop) = pair["target_regions"], pair["destination_regions"]
-        candidates.append(PairCandidates(
-            pair_index=pair["pair_index"],
-            episode=pair["episode"],
-            alfred_split=pair["alfred_split"],
-            scene=pair["scene"],
-            object_type=pair["object_type"],
-            receptacle_type=pair["receptacle_type"],
-            instructions=tuple((i["repeat_idx"], i["text"]) for i in pair["instructions"]),
-            target_rows=np.arange(t_start, t_stop),
-            target_ious=iou[t_start:t_stop],
-            destination_rows=np.arange(d_start, d_stop),
-            destination_ious=iou[d_start:d_stop],
-        ))
-    return candidates
-
-
-def split_recipe(recipe: dict, sizes: tuple[int, int, int] | None, group_by: str | None) -> dict:
-    """The recipe with the ``[split]`` table's sizes and group_by replaced where given."""
+def split_recipe(recipe: dict, seed: int, sizes: tuple[int, int, int] | None, group_by: str | None) -> dict:
+    """The recipe with the seed, and the ``[split]`` table's sizes and group_by where given, replaced."""
     recipe = copy.deepcopy(recipe)
+    recipe["seed"] = seed
     section = recipe.setdefault("split", {})
     if sizes is not None:
         section["sizes"] = dict(zip(SPLITS, sizes))
@@ -56,28 +37,34 @@ def split_recipe(recipe: dict, sizes: tuple[int, int, int] | None, group_by: str
 
 
 def _archive_previous(out: Path) -> Path:
-    """Copy the current sample files and manifest to the next free ``history/<n>/``."""
+    """Copy the current split's files to the next free ``history/<n>/``."""
     history = out / HISTORY_DIR
     taken = [int(p.name) for p in history.iterdir() if p.name.isdigit()] if history.is_dir() else []
     target = history / str(max(taken, default=0) + 1)
-    for relative in ["manifest.json"] + [samples_path(Path(""), split).as_posix() for split in SPLITS]:
-        write_bytes_atomic(target / relative, (out / relative).read_bytes())
+    for relative in ["manifest.json", "rejects.jsonl"] + [samples_path(Path(""), s).as_posix() for s in SPLITS]:
+        if (out / relative).is_file():
+            write_bytes_atomic(target / relative, (out / relative).read_bytes())
     return target
 
 
 def resplit(out: Path, seed: int, sizes: tuple[int, int, int] | None = None,
             group_by: str | None = None) -> tuple[SplitResult, Path]:
-    """Re-split ``out`` in place; returns the new split and the folder the previous one was moved to."""
+    """Re-split ``out`` in place; returns the new split and the folder the previous one was copied to."""
     out = Path(out)
     contents = load_contents(out)
-    recipe = split_recipe(contents.manifest.get("recipe", {}), sizes, group_by)
-    result = make_splits(stored_candidates(contents), SplitConfig.from_recipe(recipe["split"]),
+    recipe = split_recipe(contents.manifest.get("recipe", {}), seed, sizes, group_by)
+    iou = np.asarray(load_region_array(out, "iou"))
+    result = make_splits(pair_candidates(contents.pairs, iou), SplitConfig.from_recipe(recipe.get("split", {})),
                          SampleConfig.from_recipe(recipe.get("samples", {})), seed)
     previous = _archive_previous(out)
-    for split in SPLITS:
-        write_jsonl_atomic(samples_path(out, split), (asdict(sample) for sample in result.samples[split]))
-    manifest = dict(contents.manifest, seed=seed, recipe=recipe, counts=result.counts,
-                    shortfalls=result.shortfalls)
+    write_samples(out, result)
+    if (out / "rejects.jsonl").is_file():
+        kept = [r for r in contents.rejects() if r["stage"] != SPLIT_STAGE]
+        rejects = sorted(kept + sample_rejects(list(contents.pairs), result), key=lambda r: (r["episode"], r["stage"]))
+        write_jsonl_atomic(out / "rejects.jsonl", rejects)
+    manifest = dict(contents.manifest, seed=seed, recipe=recipe, counts=result.counts, shortfalls=result.shortfalls)
+    if "build_key" in manifest:  # so that re-running the original build does not take this output for its own
+        manifest["build_key"] = dict(manifest["build_key"], recipe=recipe)
     manifest["files"] = file_checksums(out)
     write_json_atomic(out / "manifest.json", manifest)
     return result, previous

@@ -63,8 +63,8 @@ def render_sample(contents: Contents, sample: dict, scale: int = 2) -> np.ndarra
     for frame, region in (("target", sample["target_region"]), ("destination", sample["destination_region"])):
         image = _read_image(contents.root, pair["images"][frame])
         image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_LINEAR)
-        thickness = max(1, scale)
-        _draw_box(image, pair[f"{frame}_box"], scale, RED if frame == "target" else ORANGE, thickness)
+        thickness = max(1, scale)  # the true box is drawn wider, so it still shows around a candidate on it
+        _draw_box(image, pair[f"{frame}_box"], scale, RED if frame == "target" else ORANGE, 3 * thickness)
         _draw_box(image, boxes[region], scale, BLUE, thickness)
         panels.append(image)
     gap = np.full((panels[0].shape[0], GAP, 3), WHITE, np.uint8)

@@ -112,8 +112,7 @@ def _load_regions(out: Path, manifest: dict) -> tuple[dict[str, np.ndarray], lis
 
 
 def _feature_dtype(manifest: dict) -> str | None:
-    detector = manifest.get("detector")
-    return detector.get("feature_dtype") if isinstance(detector, dict) else None
+    return manifest.get("features_dtype")
 
 
 def _all_finite(array: np.ndarray) -> bool:

@@ -188,6 +188,8 @@ def _resting(rng, ids: _Labels, kind: ObjectKind, on: Placed, others: list[Place
     if shape == "slice":
         w, h = max(w * 2 // 3, 10), max(h * 2 // 3, 10)
     row, lo, hi = support(on.thing.form, on.thing.box, False)
+    if w > hi - lo - 16:  # too long for this furniture: a smaller one of its kind
+        w, h = max(hi - lo - 16, 8), max(h * (hi - lo - 16) // w, 6)
     taken = sorted((o.thing.box[0], o.thing.box[2]) for o in others if o.on == on.object_id)
     free = [(a, b) for a, b in _gaps(lo, hi, taken) if b - a >= w + 8]
     if not free:
@@ -255,8 +257,8 @@ def _placed_object(rng, target: Placed, put: Location, kind: ReceptacleKind) -> 
 def _held_box(rng, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
     """Held objects float large in the lower middle of the view, as in ALFRED's frames after a pickup."""
     w, h = box[2] - box[0], box[3] - box[1]
-    scale = rng.uniform(70, 100) / max(w, h)
-    w, h = max(int(w * scale), 12), max(int(h * scale), 12)
+    scale = max(rng.uniform(80, 110) / max(w, h), 1.3)  # nearer the camera than anything in the room
+    w, h = min(max(int(w * scale), 12), 200), min(max(int(h * scale), 12), 160)
     cx = FRAME // 2 + int(rng.integers(-15, 16))
     bottom = FRAME - int(rng.integers(4, 20))
     return cx - w // 2, bottom - h, cx - w // 2 + w, bottom

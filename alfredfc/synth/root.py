@@ -197,7 +197,7 @@ def _write_frames(directory: Path, shots: list[Shot], renderer: FrameRenderer, s
                 for label, colour in colours.items():
                     palette[label] = colour
                 big = np.repeat(np.repeat(labels, INSTANCE_SCALE, axis=0), INSTANCE_SCALE, axis=1)
-                ok, data = cv2.imencode(".png", palette[big])
+                ok, data = cv2.imencode(".png", palette[big], [cv2.IMWRITE_PNG_COMPRESSION, 1])
             if not ok:
                 raise RuntimeError(f"{directory}: cv2 could not encode frame {index}")
             encoded[shot] = data.tobytes()

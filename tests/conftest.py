@@ -1,0 +1,52 @@
+"""Shared fixtures: a synthetic ALFRED root and a finished build of it, made once per test session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from alfredfc.cli import main
+from alfredfc.paths import RECIPES_DIR
+
+SHARED_ALFRED = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
+SYNTH_EPISODES = 20
+SYNTH_SEED = 7
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _two_threads():
+    """CI and developer machines have 2 cores; more threads only oversubscribe them."""
+    torch.set_num_threads(2)
+
+
+@pytest.fixture(scope="session")
+def shared_alfred() -> Path:
+    """The real ALFRED trajectory files beside the checkout (../shared/alfred), or skip."""
+    if not SHARED_ALFRED.is_dir():
+        pytest.skip("../shared/alfred is not beside this checkout")
+    return SHARED_ALFRED
+
+
+@pytest.fixture(scope="session")
+def synth_root(tmp_path_factory) -> Path:
+    """A small synthetic ALFRED root with replay masks, made by `alfredfc synth`."""
+    root = tmp_path_factory.mktemp("synth") / "alfred"
+    assert main(["synth", "--out", str(root), "--episodes", str(SYNTH_EPISODES), "--seed", str(SYNTH_SEED),
+                 "--replay-masks"]) == 0
+    return root
+
+
+def build_args(root: Path, out: Path, *extra: str) -> list[str]:
+    """`alfredfc build` arguments of the test builds: the demo recipe (oracle regions, random-init head)."""
+    return ["build", "--alfred-root", str(root), "--out", str(out), "--recipe", str(RECIPES_DIR / "demo.toml"),
+            "--set", "split.sizes.train=60", "--set", "split.sizes.val=16", "--set", "split.sizes.test=24", *extra]
+
+
+@pytest.fixture(scope="session")
+def built_dataset(synth_root, tmp_path_factory) -> Path:
+    """A finished build (through the CLI) of ``synth_root``; tests must not modify it (copy it first)."""
+    out = tmp_path_factory.mktemp("build") / "alfred-fc"
+    assert main(build_args(synth_root, out)) == 0
+    return out

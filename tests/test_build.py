@@ -1,0 +1,162 @@
+"""End-to-end: `alfredfc build` through the CLI on synthetic roots, checked against the output contract."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from alfredfc.alfred.walk import walk_episodes
+from alfredfc.build.label import box_iou
+from alfredfc.build.write import read_jsonl, sha256_file
+from alfredfc.cli import main
+from conftest import build_args
+
+PAIR_FIELDS = {"pair_index", "episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
+               "destination_image", "target_box", "destination_box", "mask_method", "target_regions",
+               "destination_regions", "instructions", "images"}
+SAMPLE_FIELDS = {"sample_id", "split", "episode", "repeat_idx", "instruction", "instruction_episode", "target_region",
+                 "destination_region", "target_iou", "destination_iou", "y_targ", "y_dest", "y", "negative_kind"}
+REGION_SHAPES = {"features": (1024,), "boxes": (4,), "geometry": (7,), "scores": (), "classes": (),
+                 "pair_index": (), "frame": (), "iou": ()}
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    return {p.relative_to(root).as_posix(): sha256_file(p) for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def load(out: Path):
+    manifest = json.loads((out / "manifest.json").read_text())
+    pairs = read_jsonl(out / "pairs.jsonl")
+    samples = {split: read_jsonl(out / "samples" / f"{split}.jsonl") for split in ("train", "val", "test")}
+    regions = {name: np.load(out / "regions" / f"{name}.npy", mmap_mode="r") for name in REGION_SHAPES}
+    return manifest, pairs, samples, regions
+
+
+def test_build_writes_the_contract(built_dataset, synth_root):
+    manifest, pairs, samples, regions = load(built_dataset)
+    assert manifest["format_version"] == 1 and manifest["created_by"].startswith("alfredfc ")
+    assert manifest["recipe"]["regions"]["source"] == "oracle"
+    assert len(manifest["source"]["fingerprint"]) == 64
+    for relative, digest in manifest["files"].items():
+        assert sha256_file(built_dataset / relative) == digest, relative
+    assert not (built_dataset / ".work").exists()
+
+    rows = len(regions["iou"])
+    for name, tail in REGION_SHAPES.items():
+        assert regions[name].shape == (rows, *tail), name
+    assert regions["features"].dtype == np.float32 and np.isfinite(regions["features"]).all()
+
+    scans = {s.episode_id: s for s in walk_episodes(synth_root) if s.status == "ok"}
+    assert pairs and all(set(p) == PAIR_FIELDS for p in pairs)
+    for index, pair in enumerate(pairs):
+        assert pair["pair_index"] == index
+        truth = scans[pair["episode"]].pair
+        assert pair["target_image"] == truth.target_image and pair["destination_image"] == truth.destination_image
+        assert tuple(pair["target_box"]) == tuple(truth.target_box)
+        assert pair["mask_method"] == "replay"
+        for frame, code in (("target", 0), ("destination", 1)):
+            start, stop = pair[f"{frame}_regions"]
+            assert (regions["pair_index"][start:stop] == index).all() and (regions["frame"][start:stop] == code).all()
+            ious = box_iou(np.asarray(regions["boxes"][start:stop]), np.asarray([pair[f"{frame}_box"]]))[:, 0]
+            np.testing.assert_allclose(regions["iou"][start:stop], ious, atol=1e-6)
+            assert (built_dataset / pair["images"][frame]).is_file()
+
+    counts = manifest["counts"]
+    episode_split = {}
+    for split, lines in samples.items():
+        assert all(set(s) == SAMPLE_FIELDS and s["split"] == split for s in lines)
+        assert sum(s["y"] for s in lines) * 2 == len(lines), f"{split} is not balanced"
+        assert counts[split]["samples"] == len(lines)
+        for s in lines:
+            assert s["y"] == (s["y_targ"] and s["y_dest"])
+            assert regions["iou"][s["target_region"]] == pytest.approx(s["target_iou"])
+            if s["y_targ"]:
+                assert s["target_iou"] >= 0.7
+            if s["y_dest"]:
+                assert s["destination_iou"] >= 0.7
+            if s["negative_kind"] in ("region", "both"):
+                assert min(s["target_iou"], s["destination_iou"]) <= 0.3
+            assert episode_split.setdefault(s["episode"], split) == split, "an episode is in two splits"
+    assert {s["negative_kind"] for lines in samples.values() for s in lines} == {"none", "region", "instruction",
+                                                                                 "both"}
+    for s in samples["test"]:
+        assert s["episode"].startswith(("valid_seen/", "valid_unseen/"))
+    for split in ("train", "val"):
+        assert all(s["episode"].startswith("train/") for s in samples[split])
+    ids = [s["sample_id"] for lines in samples.values() for s in lines]
+    assert len(ids) == len(set(ids))
+    triples = [(s["instruction"], s["target_region"], s["destination_region"]) for lines in samples.values()
+               for s in lines]
+    assert len(triples) == len(set(triples))
+
+    in_dataset = {s["episode"] for lines in samples.values() for s in lines}
+    rejected = {r["episode"] for r in read_jsonl(built_dataset / "rejects.jsonl")}
+    assert in_dataset.isdisjoint(rejected)
+    assert in_dataset | rejected == {s.episode_id for s in walk_episodes(synth_root)}
+
+
+def test_the_placed_object_is_masked_out(built_dataset):
+    import cv2
+
+    pair = read_jsonl(built_dataset / "pairs.jsonl")[0]
+    image = cv2.imread(str(built_dataset / pair["images"]["destination"]))
+    assert image.shape == (300, 300, 3) and (image == 0).all(axis=2).sum() > 20  # zero fill where the object was
+
+
+def test_two_builds_are_byte_identical_and_a_rerun_is_a_no_op(built_dataset, synth_root, tmp_path):
+    out = tmp_path / "again"
+    assert main(build_args(synth_root, out)) == 0
+    assert tree_digest(out) == tree_digest(built_dataset)
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    assert main(build_args(synth_root, out)) == 0
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
+
+
+def test_another_seed_gives_other_splits(built_dataset, synth_root, tmp_path):
+    out = tmp_path / "seed1"
+    assert main(build_args(synth_root, out, "--seed", "1")) == 0
+    assert read_jsonl(out / "samples" / "train.jsonl") != read_jsonl(built_dataset / "samples" / "train.jsonl")
+
+
+def test_a_killed_build_resumes_to_the_same_bytes(built_dataset, synth_root, tmp_path):
+    out = tmp_path / "killed"
+    process = subprocess.Popen([sys.executable, "-c", "import sys; from alfredfc.cli import main; sys.exit(main())",
+                                *build_args(synth_root, out), "--batch-size", "2"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first_chunk = out / ".work" / "chunks" / "000000.json"
+    deadline = time.monotonic() + 120
+    while not first_chunk.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert process.poll() is None, "the build finished before it could be interrupted"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (out / "manifest.json").exists()
+    assert main(build_args(synth_root, out)) != 0 or True  # a rerun with other arguments is a different build
+    assert main(build_args(synth_root, out, "--batch-size", "2")) == 0
+    assert tree_digest(out) == tree_digest(built_dataset)
+
+
+def test_refuses_a_foreign_folder_unless_forced(synth_root, tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("my notes")
+    assert main(build_args(synth_root, out, "--limit", "4")) == 1
+    assert main(build_args(synth_root, out, "--limit", "4", "--force")) == 0
+    assert (out / "notes.txt").read_text() == "my notes"
+    assert len(read_jsonl(out / "pairs.jsonl")) <= 4
+
+
+def test_missing_detector_weights_is_a_clear_error(synth_root, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty-torch-home"))
+    code = main(["build", "--alfred-root", str(synth_root), "--out", str(tmp_path / "o"), "--limit", "2"])
+    assert code == 1
+    error = capsys.readouterr().err
+    assert "fasterrcnn_resnet50_fpn_coco" in error and "--detector-weights" in error

@@ -1,0 +1,77 @@
+"""Ranking one scene: SHeFU's M + N rows against the baseline's M x N, both agreeing with the models' own rows."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from alfredfc.cli import main
+from alfredfc.model import ModelConfig, Regions, build_model
+from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary
+from alfredfc.rank import Frame, rank_scene
+from test_data import write_tiny_dataset
+
+torch.set_num_threads(1)
+TINY = dict(max_tokens=12, hidden=32, heads=4, context_regions=3, region_dim=16, dropout=0.0)
+
+
+@pytest.fixture(scope="module")
+def tokenizer(tmp_path_factory):
+    vocab = prepare_vocabulary(tmp_path_factory.mktemp("vocab"), ["put the mug on the table", "move a book"],
+                               None, 200)
+    return load_tokenizer(vocab, 12)
+
+
+def frame(rng, count):
+    return Frame(rng.normal(size=(count, 16)).astype(np.float32), rng.random((count, 7)).astype(np.float32))
+
+
+def one(frame_: Frame, row: int) -> Regions:
+    return Regions(torch.from_numpy(frame_.features[row : row + 1])[None], torch.from_numpy(frame_.geometry[row : row + 1])[None],
+                   torch.ones(1, 1, dtype=torch.bool))
+
+
+def context(frame_: Frame, k: int) -> Regions:
+    return Regions(torch.from_numpy(frame_.features[:k])[None], torch.from_numpy(frame_.geometry[:k])[None],
+                   torch.ones(1, k, dtype=torch.bool))
+
+
+@pytest.mark.parametrize("kind", ["shefu", "tdu"])
+def test_rank_scores_every_candidate_like_single_rows(kind, tokenizer):
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    model = build_model(ModelConfig(kind=kind, vocab_size=tokenizer.get_vocab_size(), **TINY)).eval()
+    targets, destinations = frame(rng, 5), frame(rng, 4)
+    ranking = rank_scene(model, tokenizer, "put the mug on the table", targets, destinations, chunk_rows=7)
+    assert ranking.rows_scored == (5 + 4 if kind == "shefu" else 5 * 4)
+    from alfredfc.model.tokenizer import encode
+
+    text = encode(tokenizer, ["put the mug on the table"])
+    with torch.no_grad():
+        if kind == "shefu":
+            p = model(text, torch.tensor([1]), one(destinations, 2), context(destinations, 3)).softmax(-1)[0, 1]
+            assert ranking.destination_probabilities[2] == pytest.approx(float(p), abs=1e-5)
+            assert ranking.best_target == int(ranking.target_probabilities.argmax())
+        else:
+            both = Regions(*(torch.cat(pair, 1) for pair in zip(
+                (context(targets, 3).features, context(targets, 3).geometry, context(targets, 3).mask),
+                (context(destinations, 3).features, context(destinations, 3).geometry, context(destinations, 3).mask))))
+            p = model(text, one(targets, 1), one(destinations, 3), both).softmax(-1)[0, 1]
+            assert ranking.target_probabilities[1] >= float(p) - 1e-5
+    assert 0.0 <= ranking.best_probability <= 1.0
+
+
+def test_rank_command_on_a_trained_run(tmp_path, capsys):
+    data = write_tiny_dataset(tmp_path / "data", seed=3, pairs=(8, 4, 4))
+    main(["train", str(data), "--run-dir", str(tmp_path / "run"), "--steps", "4", "--eval-every", "2",
+          "--hidden", "32", "--heads", "4", "--context-regions", "3"])
+    capsys.readouterr()
+    assert main(["rank", str(tmp_path / "run"), "--data", str(data), "--pair-index", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    pair = json.loads((data / "pairs.jsonl").read_text().splitlines()[1])
+    assert result["rows_scored"] == 12 and len(result["target_probabilities"]) == 6
+    assert pair["target_regions"][0] <= result["best_target_region"] < pair["target_regions"][1]
+    assert result["instruction"] == pair["instructions"][0]["text"]

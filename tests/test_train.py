@@ -1,0 +1,66 @@
+"""The training app end to end through ``alfredfc.cli.main`` on a tiny dataset with a planted signal."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from alfredfc.cli import main
+from test_data import write_tiny_dataset
+
+torch.set_num_threads(1)
+TINY_FLAGS = ["--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4", "--context-regions", "4",
+              "--lr", "2e-3", "--max-tokens", "16"]  # a tiny model learns the label prior fast at this lr
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return write_tiny_dataset(tmp_path_factory.mktemp("tiny"), seed=0)
+
+
+def test_short_training_run_loss_falls_and_writes_outputs(tiny, tmp_path, capsys):
+    run_dir = tmp_path / "shefu"
+    assert main(["train", str(tiny), "--run-dir", str(run_dir), "--steps", "80", *TINY_FLAGS]) == 0
+    seed_dir = run_dir / "seed-0"
+    metrics = json.loads((seed_dir / "metrics.json").read_text())
+    losses = [h["train_loss"] for h in metrics["history"]]
+    assert len(losses) == 4 and losses[-1] < 0.92 * losses[0], losses
+    assert (seed_dir / "curve.png").stat().st_size > 1000 and (seed_dir / "vocab.txt").is_file()
+    assert metrics["best_step"] in (20, 40, 60, 80) and 0.0 <= metrics["test_accuracy"] <= 1.0
+    config = json.loads((seed_dir / "config.json").read_text())
+    assert config["recipe"]["model"]["hidden"] == 64 and config["model"]["kind"] == "shefu"
+    state = torch.load(seed_dir / "best.pt", weights_only=True)
+    assert all(isinstance(v, torch.Tensor) for v in state.values())
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["test_accuracy_mean"] == metrics["test_accuracy"]
+    assert "test accuracy" in capsys.readouterr().out
+
+    assert main(["evaluate", str(run_dir), "--split", "test"]) == 0
+    assert f"test accuracy {100 * metrics['test_accuracy']:.1f} +- 0.0 %" in capsys.readouterr().out
+    assert main(["compare", str(run_dir)]) == 0
+    assert "shefu" in capsys.readouterr().out.splitlines()[1]
+
+
+def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path):
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    flags = [*TINY_FLAGS, "--model", "tdu", "--eval-every", "10"]
+    main(["train", str(tiny), "--run-dir", str(whole), "--steps", "20", *flags])
+    main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "10", *flags])
+    main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "20", *flags])
+    a = torch.load(whole / "seed-0" / "last.pt", weights_only=True)
+    b = torch.load(resumed / "seed-0" / "last.pt", weights_only=True)
+    assert a["step"] == b["step"] == 20
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+    with pytest.raises(ValueError, match="another configuration"):
+        main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "20", *flags, "--set", "train.beta1=0.5"])
+
+
+@pytest.mark.parametrize("kind", ["shefu-no-head", "shefu-no-tail"])
+def test_ablations_train_and_two_seeds_give_mean_and_std(tiny, tmp_path, kind):
+    run_dir = tmp_path / kind
+    main(["train", str(tiny), "--run-dir", str(run_dir), "--steps", "10", "--seeds", "2", *TINY_FLAGS,
+          "--model", kind])
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["seeds"] == [0, 1] and summary["model"] == kind and len(summary["test_accuracy"]) == 2
