@@ -14,6 +14,7 @@ import sys
 COMMANDS: list[tuple[str, str, str]] = [
     ("build", "build", "build the ALFRED-fc dataset from an ALFRED root"),
     ("demo", "demo", "synthesise a small ALFRED root and build ALFRED-fc from it (the whole pipeline in minutes)"),
+    ("detector", "detector", "train a Faster R-CNN on ALFRED's types from replay frames; evaluate one (mAP, recall)"),
     ("synth", "synth", "write a synthetic ALFRED root (real layout and schema, rendered frames, masks, instructions)"),
     ("scan", "scan", "count an ALFRED root's episodes, pairs and instructions; compare it with the source manifest"),
     ("manifest", "manifest", "write the source manifest (pair status and sha256 per trajectory) of an ALFRED root"),

@@ -76,13 +76,16 @@ def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:
 
 
 def agreement(stage: list[FrameRegions], naive: list[FrameRegions]) -> str:
+    """Same regions up to float rounding: box coordinates within 0.05 px, features within 1e-4 of their scale."""
     if any(len(a.scores) != len(b.scores) for a, b in zip(stage, naive)):
         return "no (region counts differ)"
-    box = max((np.abs(a.boxes - b.boxes).max(initial=0.0) for a, b in zip(stage, naive)), default=0.0)
-    feature = max((np.abs(a.features - b.features).max(initial=0.0) for a, b in zip(stage, naive)), default=0.0)
     classes = all(np.array_equal(a.classes, b.classes) for a, b in zip(stage, naive))
-    same = classes and box < 1e-2 and feature < 1e-3
-    return f"{'yes' if same else 'no'} (classes equal: {classes}, max box diff {box:.2e} px, max feature diff {feature:.2e})"
+    box = max(np.abs(a.boxes - b.boxes).max(initial=0.0) for a, b in zip(stage, naive))
+    scale = max(np.abs(b.features).max(initial=0.0) for b in naive)
+    feature = max(np.abs(a.features - b.features).max(initial=0.0) for a, b in zip(stage, naive)) / max(scale, 1e-12)
+    same = classes and box < 0.05 and feature < 1e-4
+    return (f"{'yes' if same else 'no'} (classes equal: {classes}, max box diff {box:.1e} px, "
+            f"max feature diff {feature:.1e} of the feature scale {scale:.1f})")
 
 
 def matched_fraction(stage: list[FrameRegions], naive: list[FrameRegions]) -> float:

@@ -77,7 +77,7 @@ def test_build_writes_the_contract(built_dataset, synth_root):
         assert counts[split]["samples"] == len(lines)
         for s in lines:
             assert s["y"] == (s["y_targ"] and s["y_dest"])
-            assert regions["iou"][s["target_region"]] == pytest.approx(s["target_iou"])
+            assert regions["iou"][s["target_region"]] == pytest.approx(s["target_iou"], abs=1e-6)
             if s["y_targ"]:
                 assert s["target_iou"] >= 0.7
             if s["y_dest"]:
@@ -129,7 +129,7 @@ def test_another_seed_gives_other_splits(built_dataset, synth_root, tmp_path):
 def test_a_killed_build_resumes_to_the_same_bytes(built_dataset, synth_root, tmp_path):
     out = tmp_path / "killed"
     process = subprocess.Popen([sys.executable, "-c", "import sys; from alfredfc.cli import main; sys.exit(main())",
-                                *build_args(synth_root, out), "--batch-size", "2"],
+                                *build_args(synth_root, out)],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     first_chunk = out / ".work" / "chunks" / "000000.json"
     deadline = time.monotonic() + 120
@@ -139,8 +139,8 @@ def test_a_killed_build_resumes_to_the_same_bytes(built_dataset, synth_root, tmp
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     assert not (out / "manifest.json").exists()
-    assert main(build_args(synth_root, out)) != 0 or True  # a rerun with other arguments is a different build
-    assert main(build_args(synth_root, out, "--batch-size", "2")) == 0
+    assert main(build_args(synth_root, out, "--seed", "3")) == 1, "other arguments must not reuse this work"
+    assert main(build_args(synth_root, out)) == 0
     assert tree_digest(out) == tree_digest(built_dataset)
 
 

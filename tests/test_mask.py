@@ -170,3 +170,28 @@ def test_bad_replay_json_names_the_file(tmp_path, content):
 def test_missing_instance_mask_names_the_file(tmp_path):
     with pytest.raises(EpisodeError, match="000000001.png"):
         read_instance_mask(tmp_path / "000000001.png")
+
+
+def test_synthetic_root_replay_and_estimate(tmp_path):
+    """Through the real reader on a synthetic root in the ALFRED layout, with replay masks."""
+    from alfredfc.alfred.walk import walk_episodes
+    from alfredfc.build.mask import load_mask_inputs
+    from alfredfc.synth import generate_root
+
+    generate_root(tmp_path, 6, seed=0, replay_masks=True)
+    ious = []
+    for scan in walk_episodes(tmp_path):
+        assert scan.status == "ok", scan.message
+        exact = mask_placed_object(load_mask_inputs(scan.pair), fill="mean")
+        assert exact.method == "replay" and exact.object_mask.any()
+        plain = load_mask_inputs(scan.pair, use_replay=False)
+        assert plain.instance_mask is None
+        try:
+            estimate = mask_placed_object(plain)
+        except EpisodeError as error:
+            assert error.reason == "mask_not_found"
+            ious.append(0.0)
+            continue
+        assert estimate.method == "estimated"
+        ious.append(_iou(estimate.object_mask, exact.object_mask))
+    assert len(ious) == 6 and np.mean(ious) >= 0.6

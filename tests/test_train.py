@@ -52,6 +52,7 @@ def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path):
     a = torch.load(whole / "seed-0" / "last.pt", weights_only=True)
     b = torch.load(resumed / "seed-0" / "last.pt", weights_only=True)
     assert a["step"] == b["step"] == 20
+    assert (whole / "seed-0" / "vocab.txt").read_bytes() == (resumed / "seed-0" / "vocab.txt").read_bytes()
     assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
     with pytest.raises(ValueError, match="another configuration"):
         main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "20", *flags, "--set", "train.beta1=0.5"])

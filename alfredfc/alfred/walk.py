@@ -9,7 +9,9 @@ holding ``full_2.1.0/`` and/or ``json_2.1.0/``; per split, full_2.1.0 (which has
 Walk-level reasons, on top of those of trajectory/pairs/frames: 'unreadable' (a directory or file that cannot be
 listed or read, symlink loops included), 'missing_json' (a trial directory without traj_data.json),
 'task_type_mismatch' (the JSON's task_type is not the one in the directory name), 'duplicate_trial' (a trial id
-already seen under another task or split directory; the first in episode-id order is kept).
+already seen under another task or split directory; the first in episode-id order is kept), 'external_symlink'
+(the trial directory, its traj_data.json, raw_images/ or one of the pair's frames resolves outside the root: a link
+that leaves the root is not followed unless ``follow_external_symlinks`` asks for it).
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ def walk_episodes(
     splits: tuple[str, ...] = TRAIN_VALID_SPLITS,
     task_types: tuple[str, ...] = ("pick_and_place_simple",),
     check_frames: bool = True,
+    follow_external_symlinks: bool = False,
 ) -> Iterator[EpisodeScan]:
     """One EpisodeScan per episode directory, sorted by episode id; never raises for a bad episode.
 
@@ -88,6 +91,7 @@ def walk_episodes(
     if unknown:
         raise ValueError(f"unknown ALFRED split(s) {unknown}; known: {list(ALL_SPLITS)}")
     split_dirs = find_split_dirs(root)
+    inside = None if follow_external_symlinks else Path(os.path.realpath(root))
     candidates = sorted(
         (c for split in splits if split in split_dirs for c in _candidates(split, split_dirs[split], task_types)),
         key=lambda c: c.episode_id,
@@ -99,7 +103,7 @@ def walk_episodes(
             yield _rejected(candidate, "duplicate_trial", f"{candidate.trial_path}: trial id already seen in this walk")
             continue
         seen_trials.add(candidate.trial_dir)
-        yield _scan(candidate, check_frames)
+        yield _scan(candidate, check_frames, inside)
 
 
 def _candidates(split: str, split_dir: Path, task_types: tuple[str, ...]) -> list[_Candidate]:
@@ -131,12 +135,27 @@ def _subdirectories(directory: Path) -> tuple[list[str], str]:
         return [], f"{directory}: cannot be listed ({error.strerror or error})"
 
 
-def _scan(candidate: _Candidate, check_frames: bool) -> EpisodeScan:
+def _outside(paths, root: Path | None) -> str:
+    """Why the first of ``paths`` that resolves outside ``root`` is not read; '' when all are inside or root is None."""
+    if root is None:
+        return ""
+    for path in paths:
+        real = Path(os.path.realpath(path))  # unlike Path.resolve, never raises on a symlink loop
+        if not real.is_relative_to(root):
+            return f"{path}: resolves to {real}, outside the root {root} (pass --follow-symlinks to read it)"
+    return ""
+
+
+def _scan(candidate: _Candidate, check_frames: bool, inside: Path | None) -> EpisodeScan:
+    """``inside``: the resolved root that every file read must lie in, or None to follow links anywhere."""
     if candidate.listing_error:
         return _rejected(candidate, "unreadable", candidate.listing_error)
     traj_path = candidate.trial_path / TRAJ_FILE
     if not candidate.trial_path.is_dir():
         return _rejected(candidate, "unreadable", f"{candidate.trial_path}: not a directory (broken link or loop?)")
+    external = _outside((candidate.trial_path, traj_path), inside)
+    if external:
+        return _rejected(candidate, "external_symlink", external)
     try:
         raw = traj_path.read_bytes()
     except FileNotFoundError:
@@ -152,6 +171,10 @@ def _scan(candidate: _Candidate, check_frames: bool) -> EpisodeScan:
         pair = find_pair(episode, frames_dir(episode))
     except EpisodeError as error:
         return _rejected(candidate, error.reason, error.message, episode, sha256)
+    external = _outside([frames_dir(episode)] + [frames_dir(episode) / name for name in
+                                                  (pair.target_image, pair.destination_image)], inside)
+    if external:
+        return _rejected(candidate, "external_symlink", external, episode, sha256)
     frames_present = all(
         (frames_dir(episode) / name).is_file() for name in (pair.target_image, pair.destination_image)
     )

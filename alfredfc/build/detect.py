@@ -22,6 +22,7 @@ import torch
 import torchvision
 from torch.nn import functional as F
 from torchvision.models.detection import fasterrcnn_resnet50_fpn
+from torchvision.models.detection.backbone_utils import resnet_fpn_backbone
 from torchvision.models.detection.faster_rcnn import FasterRCNN
 from torchvision.models.detection.transform import resize_boxes
 
@@ -29,6 +30,9 @@ from alfredfc.build.detector_weights import DetectorWeights, DetectorWeightsErro
 
 FEATURE_DIM = 1024  # TwoMLPHead.fc6 output
 GEOMETRY_DIM = 7
+# "resnet50" is torchvision's fasterrcnn_resnet50_fpn (v1); the smaller ones are the same FasterRCNN (FPN, RPN,
+# TwoMLPHead with its 1024-d fc6) on a smaller ResNet, for detectors trained in minutes on a CPU (the demo).
+BACKBONES = ("resnet50", "resnet34", "resnet18")
 
 
 @dataclass(frozen=True)
@@ -47,8 +51,11 @@ class DetectorConfig:
     batch_size: int = 4
     device: str = "cpu"
     seed: int = 0  # used by random_init only
+    backbone: str = "resnet50"  # one of BACKBONES; must match the weights
 
     def __post_init__(self):
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"detector backbone must be one of {BACKBONES}, got {self.backbone!r}")
         positive = ("min_size", "max_size", "max_regions", "rpn_post_nms_top_n", "batch_size")
         for name in positive:
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
@@ -141,6 +148,7 @@ class RegionDetector:
             stop = start + len(batch)
             with torch.inference_mode():
                 image_list, features = self._backbone(batch)
+                features = _contiguous(features)
                 frame_boxes = [torch.from_numpy(b).to(self.device) for b in boxes[start:stop]]
                 resized = [resize_boxes(b, list(f.shape[:2]), list(size))
                            for b, f, size in zip(frame_boxes, batch, image_list.image_sizes)]
@@ -154,7 +162,8 @@ class RegionDetector:
         """What the manifest records about the detector."""
         weights = self._weights
         return {
-            "model": "torchvision fasterrcnn_resnet50_fpn (v1, TwoMLPHead)",
+            "model": f"torchvision FasterRCNN, {self.config.backbone} FPN (v1, TwoMLPHead)",
+            "backbone": self.config.backbone,
             "feature": "relu(fc6)",
             "torchvision_version": torchvision.__version__,
             "weights_source": weights.source,
@@ -191,6 +200,7 @@ class RegionDetector:
         with torch.inference_mode():
             image_list, features = self._backbone(frames)
             proposals, _ = self.model.rpn(image_list, features)
+            features = _contiguous(features)
             detections, _ = self.model.roi_heads(features, proposals, image_list.image_sizes)
             resized = [d["boxes"] for d in detections]
             pooled = self._pool(features, resized, image_list.image_sizes)
@@ -210,6 +220,21 @@ class RegionDetector:
         return results
 
 
+def detector_model(backbone: str, num_classes: int, **options) -> FasterRCNN:
+    """An untrained FasterRCNN v1 on ``backbone`` (see BACKBONES); ``options`` are FasterRCNN's keyword arguments.
+
+    Without pretrained weights torchvision uses trainable BatchNorm2d everywhere; the smaller backbones do the same,
+    so one state-dict layout and one eps rule hold for all of them.
+    """
+    if backbone == "resnet50":
+        return fasterrcnn_resnet50_fpn(weights=None, weights_backbone=None, num_classes=num_classes, **options)
+    if backbone not in BACKBONES:
+        raise ValueError(f"detector backbone must be one of {BACKBONES}, got {backbone!r}")
+    features = resnet_fpn_backbone(backbone_name=backbone, weights=None, norm_layer=torch.nn.BatchNorm2d,
+                                   trainable_layers=5)
+    return FasterRCNN(features, num_classes=num_classes, **options)
+
+
 def load_detector(config: DetectorConfig) -> RegionDetector:
     """Build the torchvision model with the config's sizes and thresholds and load its weights (never downloads)."""
     device = torch.device(config.device)
@@ -217,9 +242,6 @@ def load_detector(config: DetectorConfig) -> RegionDetector:
         raise ValueError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
     weights = resolve_weights(config.weights, config.classes, config.random_init)
     options = dict(
-        weights=None,
-        weights_backbone=None,
-        num_classes=len(weights.class_names),
         min_size=config.min_size,
         max_size=config.max_size,
         box_score_thresh=config.score_threshold,
@@ -230,13 +252,14 @@ def load_detector(config: DetectorConfig) -> RegionDetector:
     if weights.state_dict is None:
         with torch.random.fork_rng(devices=[]):  # seeded without touching the caller's generator
             torch.manual_seed(config.seed)
-            model = fasterrcnn_resnet50_fpn(**options)
+            model = detector_model(config.backbone, len(weights.class_names), **options)
     else:
-        model = fasterrcnn_resnet50_fpn(**options)
+        model = detector_model(config.backbone, len(weights.class_names), **options)
         try:
             model.load_state_dict(weights.state_dict)
         except RuntimeError as error:
-            raise DetectorWeightsError(f"{weights.path}: does not fit fasterrcnn_resnet50_fpn: {error}")
+            raise DetectorWeightsError(f"{weights.path}: does not fit a {config.backbone} FPN Faster R-CNN "
+                                       f"(is detector.backbone right?): {error}")
     for module in model.modules():
         if isinstance(module, torch.nn.BatchNorm2d):
             module.eps = weights.batch_norm_eps
@@ -275,6 +298,11 @@ def _same_shape_batches(frames: list[np.ndarray], batch_size: int) -> Iterator[l
         yield batch
 
 
+def _contiguous(features: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """FPN maps in the default layout: roi_align would otherwise copy each map on every call."""
+    return {name: tensor.contiguous() for name, tensor in features.items()}
+
+
 def _frame_regions(frame, boxes, scores, classes, features) -> FrameRegions:
     height, width = frame.shape[:2]
     boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
@@ -288,5 +316,6 @@ def _frame_regions(frame, boxes, scores, classes, features) -> FrameRegions:
 
 
 __all__ = [
-    "DetectorConfig", "DetectorWeightsError", "FrameRegions", "RegionDetector", "box_geometry", "load_detector",
+    "BACKBONES", "DetectorConfig", "DetectorWeightsError", "FrameRegions", "RegionDetector", "box_geometry",
+    "detector_model", "load_detector",
 ]

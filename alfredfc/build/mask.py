@@ -9,12 +9,13 @@ Two ways to find them:
   ``scene.color_to_object_type`` is the PutObject's ``objectId``.
 - ``estimated``: the camera does not move within the PutObject block, so comparing its first frame (object still
   held) with its last (object on the receptacle) shows two changes: the held object leaving the view and the
-  placed object appearing. The PutObject mask, computed on the first frame, covers the receptacle and always
-  excludes the held object's pixels, while the placed object appears over the receptacle; so changed regions that
-  overlap the receptacle mask are the placed object. The held object stays at the same place on screen whichever
-  way the agent looks, so pixels that changed when the object was lifted (first vs last frame of the PickupObject
-  block, another view; minus the object's place before the grasp, the PickupObject mask) and that look the same in
-  the first put frame are the held object's and are left out.
+  placed object appearing. The held object stays at the same place on screen in every view, so pixels that changed
+  when it was lifted (first vs last frame of the PickupObject block, minus its place before the grasp, the
+  PickupObject mask) and look the same in the first put frame are the held object; its changes are dropped. Where
+  it was, the last put frame shows what it hid; pixels there whose colour does not occur around it are the placed
+  object put right behind it. What remains and touches the receptacle (the PutObject mask, which lacks the pixels
+  the held object hid) is the placed object. Without the pickup frames only changed regions that lie mostly on
+  the receptacle mask are kept (weaker: an object standing on top of a receptacle is missed).
 """
 
 from __future__ import annotations

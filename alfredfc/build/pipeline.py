@@ -6,17 +6,26 @@ interrupted build, rerun with the same arguments, skips it. Chunks are the same 
 sorted and the chunk size fixed), so a resumed build is byte-identical to an uninterrupted one. The final files
 are assembled from the chunks, streamed into memory-mapped arrays, and ``manifest.json`` is written last: its
 presence marks a finished build.
+
+Reliability: a bad episode is a line in ``rejects.jsonl``, never a crash; every file appears under its final name
+only whole (temporary name, then rename), and a resumed build first removes the temporaries a killed one left; a
+failed write (a full disk) stops the build with a BuildError naming the file, and the rerun resumes. ``workers``
+decodes and masks the frames of a chunk in threads; results are taken in input order, so they never change the
+output.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import io
 import json
+import os
 import shutil
 import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,13 +34,12 @@ import numpy as np
 from tqdm import tqdm
 
 import alfredfc
-from alfredfc.alfred.frames import frame_path, load_frame
+from alfredfc.alfred.frames import frame_path
 from alfredfc.alfred.records import EpisodeError, PickPlacePair
-from alfredfc.alfred.rle import decode_rle
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
 from alfredfc.build import oracle
 from alfredfc.build.label import box_iou
-from alfredfc.build.mask import MaskInputs, mask_placed_object
+from alfredfc.build.mask import load_mask_inputs, mask_placed_object
 from alfredfc.build.samples import PairCandidates, SampleConfig
 from alfredfc.build.split import SplitConfig, make_splits
 from alfredfc.build.write import (
@@ -59,6 +67,8 @@ class BuildRequest:
     force: bool = False
     strict: bool = False
     progress: bool = True
+    workers: int = 1  # threads of the extract stage; never changes the output
+    follow_symlinks: bool = False  # read episodes through links that leave the ALFRED root
 
 
 @dataclass(frozen=True)
@@ -85,19 +95,42 @@ class ExtractedPair:
 
 
 def build(request: BuildRequest) -> BuildSummary:
+    """Build (or resume, or find finished) the dataset of ``request``; a failed write becomes a BuildError."""
+    try:
+        return _build(request)
+    except OSError as error:
+        if not _is_output_failure(error, Path(request.out)):
+            raise
+        where = error.filename or request.out
+        raise BuildError(f"{where}: cannot write ({error.strerror or error}); the finished work is kept in "
+                         f"{Path(request.out) / WORK}: free disk space (or fix the cause) and rerun the same command "
+                         "to resume") from error
+
+
+def _is_output_failure(error: OSError, out: Path) -> bool:
+    """A full disk or quota, or any failure on a file under OUT (not, say, a missing ALFRED root)."""
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        return True
+    return bool(error.filename) and Path(os.path.realpath(error.filename)).is_relative_to(os.path.realpath(out))
+
+
+def _build(request: BuildRequest) -> BuildSummary:
     recipe = request.recipe
     out = request.out
     seconds: dict[str, float] = {}
     key = _build_key(request)
     if _finished_build_matches(out, key):
+        shutil.rmtree(out / WORK, ignore_errors=True)  # a build killed while it cleaned up after its manifest
         return _summary_from_manifest(out)
     _prepare_out(out, key, request.force)
 
     started = time.perf_counter()
     scans = list(walk_episodes(request.alfred_root, tuple(recipe["source"]["alfred_splits"]),
-                               tuple(recipe["source"]["task_types"]), check_frames=True))
+                               tuple(recipe["source"]["task_types"]), check_frames=True,
+                               follow_external_symlinks=request.follow_symlinks))
     seconds["scan"] = time.perf_counter() - started
     rejects = [_reject(s, "scan", s.status, s.message) for s in scans if s.status != "ok"]
+    _check_strict(request, rejects)
     usable = [s for s in scans if s.status == "ok"]
     if request.limit is not None:
         usable = usable[: request.limit]
@@ -113,12 +146,14 @@ def build(request: BuildRequest) -> BuildSummary:
         write_json_atomic(work / "detector.json", detector.describe())
     for stage in ("extract", "detect"):
         seconds[stage] = 0.0
-    for index in tqdm(todo, desc="extract+detect", unit="chunk", disable=not request.progress):
-        _run_chunk(work, index, chunks[index], detector, recipe, seconds)
+    with ThreadPoolExecutor(max_workers=max(1, request.workers)) as pool:
+        for index in tqdm(todo, desc="extract+detect", unit="chunk", disable=not request.progress):
+            _run_chunk(work, index, chunks[index], detector, recipe, seconds, pool)
 
     started = time.perf_counter()
     pairs, chunk_rejects = _assemble(out, len(chunks), recipe, request.progress)
     rejects.extend(chunk_rejects)
+    _check_strict(request, rejects)
     seconds["assemble"] = time.perf_counter() - started
 
     started = time.perf_counter()
@@ -129,20 +164,28 @@ def build(request: BuildRequest) -> BuildSummary:
     rejects.sort(key=lambda r: (r["episode"], r["stage"]))
     write_jsonl_atomic(out / "rejects.jsonl", rejects)
     recall = _recall(out, pairs, recipe)
+    _check_strict(request, rejects)
     _write_manifest(out, request, key, scans, result, recall, json.loads((work / "detector.json").read_text()))
     shutil.rmtree(work)
-    if request.strict and rejects:
-        raise BuildError(f"--strict: {len(rejects)} episode(s) rejected, see {out / 'rejects.jsonl'}")
     return BuildSummary(out, len(pairs), Counter(r["reason"] for r in rejects), result.counts, result.shortfalls,
                         recall, seconds, len(chunks) - len(todo))
 
 
 # ---------------------------------------------------------------- output folder and resumption
 
+def _check_strict(request: BuildRequest, rejects: list[dict]) -> None:
+    """--strict: stop at the first stage that rejects an episode, before any more work is spent."""
+    if request.strict and rejects:
+        reasons = dict(sorted(Counter(r["reason"] for r in rejects).items()))
+        first = min(rejects, key=lambda r: r["episode"])
+        raise BuildError(f"--strict: {len(rejects)} episode(s) rejected ({reasons}); first: {first['episode']}: "
+                         f"{first['reason']}: {first['message']}")
+
+
 def _build_key(request: BuildRequest) -> dict:
-    """What makes two builds the same build: the recipe, the root and the limit."""
+    """What makes two builds the same build: the recipe, the root, the limit and whether links are followed."""
     return {"recipe": request.recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
-            "limit": request.limit, "format_version": FORMAT_VERSION}
+            "limit": request.limit, "follow_symlinks": request.follow_symlinks, "format_version": FORMAT_VERSION}
 
 
 def _finished_build_matches(out: Path, key: dict) -> bool:
@@ -168,8 +211,17 @@ def _prepare_out(out: Path, key: dict, force: bool) -> None:
                 shutil.rmtree(path)
             elif path.exists():
                 path.unlink()
-    if not same:
+    if same:
+        _remove_temporaries(out)
+    else:
         write_json_atomic(state, key)
+
+
+def _remove_temporaries(out: Path) -> None:
+    """The half-written files a killed build left (``*.tmp-<pid>``, ``regions/*.npy.tmp``): never part of OUT."""
+    for path in sorted(out.rglob("*")):
+        if path.is_file() and (".tmp-" in path.name or path.name.endswith(".npy.tmp")):
+            path.unlink()
 
 
 def _chunk_done(work: Path, index: int) -> bool:
@@ -185,14 +237,14 @@ def _load_detector(recipe: dict):
 
 
 def _run_chunk(work: Path, index: int, scans: Sequence[EpisodeScan], detector, recipe: dict,
-               seconds: dict) -> None:
+               seconds: dict, pool: ThreadPoolExecutor) -> None:
     started = time.perf_counter()
     extracted, metas = [], []
-    for scan in scans:
-        try:
-            extracted.append(extract_pair(scan, recipe, detector.class_names))
-        except EpisodeError as error:
-            metas.append({"reject": _reject(scan, "extract", error.reason, error.message)})
+    for scan, result in zip(scans, pool.map(lambda s: _extract_or_reject(s, recipe, detector.class_names), scans)):
+        if isinstance(result, ExtractedPair):
+            extracted.append(result)
+        else:
+            metas.append({"reject": result})
     seconds["extract"] += time.perf_counter() - started
 
     started = time.perf_counter()
@@ -235,31 +287,27 @@ def _run_chunk(work: Path, index: int, scans: Sequence[EpisodeScan], detector, r
     write_bytes_atomic(work / "chunks" / f"{index:06d}.json", (to_json(metas) + "\n").encode("utf-8"))
 
 
+def _extract_or_reject(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) -> ExtractedPair | dict:
+    """The extracted pair, or the reject line of an episode whose frames or masks cannot be used."""
+    try:
+        return extract_pair(scan, recipe, class_names)
+    except EpisodeError as error:
+        return _reject(scan, "extract", error.reason, error.message)
+    except (cv2.error, ValueError) as error:  # frames or masks that decode but cannot be combined
+        return _reject(scan, "extract", "extract_failed", f"{scan.traj_path.parent}: {type(error).__name__}: "
+                       f"{str(error).strip()}")
+
+
 def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) -> ExtractedPair:
     """Frames of the pair, the after-place frame with the placed object masked, and oracle boxes when asked."""
     pair: PickPlacePair = scan.pair
-    episode = pair.episode
-    target = load_frame(frame_path(episode, pair.target_image_index))
-    after_place = load_frame(frame_path(episode, pair.destination_image_index))
-    put_first = load_frame(frame_path(episode, pair.put.first_image))
-    replay = oracle.replay_files(episode.episode_dir, pair.destination_image_index)
-    inputs = MaskInputs(
-        after_place=after_place,
-        put_block_first=put_first,
-        receptacle_mask=decode_rle(pair.put.mask_rle),
-        pickup_first=target,
-        pickup_held=load_frame(frame_path(episode, pair.pickup.last_image)),
-        instance_mask=replay.instance_mask if replay else None,
-        color_to_object_id=replay.color_to_object_id if replay else None,
-        placed_object_id=pair.put.object_id,
-        source=scan.episode_id,
-    )
+    inputs = load_mask_inputs(pair)
     masked = mask_placed_object(inputs, fill=recipe["mask"]["fill"])
     oracle_boxes = None
     if recipe["regions"]["source"] == "oracle":
-        oracle_boxes = oracle.oracle_boxes(episode.episode_dir, pair, masked.object_mask, class_names,
+        oracle_boxes = oracle.oracle_boxes(pair.episode.episode_dir, pair, masked.object_mask, class_names,
                                            int(recipe["regions"]["oracle_min_area"]))
-    return ExtractedPair(scan, target, masked.image, masked.method, oracle_boxes)
+    return ExtractedPair(scan, inputs.pickup_first, masked.image, masked.method, oracle_boxes)
 
 
 def _encode_png(image_rgb: np.ndarray) -> bytes:
@@ -320,7 +368,7 @@ def _assemble(out: Path, n_chunks: int, recipe: dict, progress: bool) -> tuple[l
               "frame": (np.uint8, (total,)), "iou": (np.float32, (total,))}
     regions_dir = out / "regions"
     regions_dir.mkdir(parents=True, exist_ok=True)
-    maps = {name: np.lib.format.open_memmap(regions_dir / f"{name}.npy.tmp", mode="w+", dtype=dtype, shape=shape)
+    maps = {name: _open_region_array(regions_dir / f"{name}.npy.tmp", dtype, shape)
             for name, (dtype, shape) in layout.items()}
 
     row = 0
@@ -353,12 +401,25 @@ def _assemble(out: Path, n_chunks: int, recipe: dict, progress: bool) -> tuple[l
     return lines, rejects
 
 
+def _open_region_array(path: Path, dtype, shape: tuple) -> np.memmap:
+    """A writable .npy memmap whose blocks are allocated up front: a full disk is then an OSError here, not a
+    SIGBUS later when a page of the map is written."""
+    array = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+    with open(path, "r+b") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, os.fstat(f.fileno()).st_size)
+        except OSError as error:
+            raise OSError(error.errno, error.strerror, str(path)) from error
+    return array
+
+
 def _write_pair_images(out: Path, work: Path, chunk: int, pair: dict, pair_index: int) -> dict:
     source = Path(pair["target_source"])
     target_name = f"images/{pair_index:06d}-target{source.suffix.lower()}"
     destination_name = f"images/{pair_index:06d}-destination.png"
     write_bytes_atomic(out / target_name, source.read_bytes())
-    shutil.copyfile(work / "images" / f"{chunk:06d}-{pair['slot']:02d}-destination.png", out / destination_name)
+    write_bytes_atomic(out / destination_name,
+                       (work / "images" / f"{chunk:06d}-{pair['slot']:02d}-destination.png").read_bytes())
     return {"target": target_name, "destination": destination_name}
 
 

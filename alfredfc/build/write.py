@@ -24,6 +24,7 @@ def _commit(tmp: Path, path: Path) -> None:
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """A failed write (e.g. a full disk) raises OSError naming ``path``: the bare error of write() names no file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temporary(path)
     try:
@@ -32,6 +33,8 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
             f.flush()
             os.fsync(f.fileno())
         _commit(tmp, path)
+    except OSError as error:
+        raise OSError(error.errno, error.strerror or str(error), str(path)) from error
     finally:
         tmp.unlink(missing_ok=True)
 

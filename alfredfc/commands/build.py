@@ -43,6 +43,8 @@ def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mask-fill", choices=("zeros", "mean", "inpaint"), help="what replaces the placed object")
     parser.add_argument("--group-by", choices=("episode", "scene"), help="what no two splits may share")
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="threads that decode and mask frames (default: %(default)s); the output is the same")
     parser.add_argument("--limit", type=int, help="use only the first N usable episodes (a quick try)")
     parser.add_argument("--force", action="store_true", help="replace the alfredfc output in a non-empty --out")
     parser.add_argument("--strict", action="store_true", help="exit 1 when any episode is rejected")
@@ -51,6 +53,8 @@ def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--alfred-root", type=Path, required=True,
                         help="the ALFRED folder (holding full_2.1.0/ or json_2.1.0/, or one of those)")
+    parser.add_argument("--follow-symlinks", action="store_true",
+                        help="read episodes through symlinks that leave the ALFRED root (default: reject them)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     add_recipe_arguments(parser)
 
@@ -70,12 +74,15 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
     """Build and print the summary; returns the BuildSummary (the demo reuses this)."""
     import torch
 
-    from alfredfc.build.pipeline import BuildRequest, build
+    from alfredfc.build.pipeline import BuildError, BuildRequest, build
 
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.workers < 1:
+        raise BuildError(f"--workers must be at least 1, got {args.workers}")
     request = BuildRequest(alfred_root=alfred_root, out=args.out, recipe=effective_recipe(args),
-                           limit=args.limit, force=args.force, strict=args.strict)
+                           limit=args.limit, force=args.force, strict=args.strict, workers=args.workers,
+                           follow_symlinks=getattr(args, "follow_symlinks", False))  # demo has no such flag
     summary = build(request)
     print(format_summary(summary))
     return summary

@@ -1,26 +1,38 @@
 """The whole pipeline on the embedded default: synthesise a small ALFRED root (with replay masks), build ALFRED-fc
-from it with recipes/demo.toml, and print the summary and where the output is."""
+from it with recipes/demo.toml, and print the summary and where the output is. With --trained-detector the regions
+come from a detector the toolkit trains (recipes/detector-demo.toml) on a second synthetic root, cached in
+OUT/detector/ after the first run."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 from alfredfc.commands.build import add_recipe_arguments, run_build
 from alfredfc.paths import RECIPES_DIR
 
+DETECTOR_SEED_OFFSET = 1000  # the detector's root never shares a seed (or an episode) with the demo's root
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo-out"), help="folder for the root and the dataset")
     parser.add_argument("--episodes", type=int, default=48, help="synthetic episodes to generate")
     parser.add_argument("--synth-seed", type=int, default=0, help="seed of the synthetic root")
+    parser.add_argument("--trained-detector", action="store_true",
+                        help="regions from a detector trained here (first run: minutes) instead of the oracle")
+    parser.add_argument("--detector-recipe", type=Path, default=RECIPES_DIR / "detector-demo.toml",
+                        help="recipe of that detector (default: %(default)s)")
     add_recipe_arguments(parser)
     parser.set_defaults(recipe=RECIPES_DIR / "demo.toml")
 
 
 def run(args: argparse.Namespace) -> int:
+    from alfredfc.build.detector_weights import DetectorWeightsError
     from alfredfc.build.pipeline import BuildError
+    from alfredfc.detector.dataset import DetectionDataError
+    from alfredfc.detector.train import DetectorTrainError
     from alfredfc.recipe import RecipeError
     from alfredfc.synth import generate_root
 
@@ -28,11 +40,35 @@ def run(args: argparse.Namespace) -> int:
     if not (root / "full_2.1.0").exists():
         generate_root(root, episodes=args.episodes, seed=args.synth_seed, replay_masks=True)
         print(f"synthetic ALFRED root: {root} ({args.episodes} episodes, with replay masks)")
-    dataset_args = argparse.Namespace(**{**vars(args), "out": args.out / "alfred-fc"})
+    dataset = args.out / ("alfred-fc-trained-detector" if args.trained_detector else "alfred-fc")
     try:
+        settings = _trained_detector_settings(args) if args.trained_detector else []
+        dataset_args = argparse.Namespace(**{**vars(args), "out": dataset, "set": [*settings, *args.set]})
         run_build(root, dataset_args)
-    except (BuildError, RecipeError) as error:
+    except (BuildError, RecipeError, DetectorWeightsError, DetectorTrainError, DetectionDataError) as error:
         print(f"alfredfc demo: error: {error}", file=sys.stderr)
         return 1
-    print(f"dataset: {args.out / 'alfred-fc'}  (inspect it: alfredfc stats {args.out / 'alfred-fc'})")
+    print(f"dataset: {dataset}  (inspect it: alfredfc stats {dataset})")
     return 0
+
+
+def _trained_detector_settings(args: argparse.Namespace) -> list[str]:
+    """Train (or find cached) the demo detector and return the build's --set options that use it."""
+    from alfredfc.detector.train import TrainRequest, train_detector
+    from alfredfc.recipe import load_recipe
+    from alfredfc.synth import generate_root
+
+    root = args.out / "detector-alfred"
+    if not (root / "full_2.1.0").exists():
+        seed = args.synth_seed + DETECTOR_SEED_OFFSET
+        generate_root(root, episodes=args.episodes, seed=seed, replay_masks=True)
+        print(f"synthetic ALFRED root for the detector: {root} ({args.episodes} episodes, seed {seed})")
+    recipe = load_recipe(args.detector_recipe)
+    summary = train_detector(TrainRequest(root, args.out / "detector", recipe))
+    print(f"demo detector: {summary.weights} ({summary.steps} steps, loss {summary.first_loss:.3f} -> "
+          f"{summary.last_loss:.3f})")
+    model = recipe["model"]
+    return ["regions.source=fasterrcnn_resnet50_fpn", "detector.random_init=false",
+            f"detector.weights={json.dumps(str(summary.weights))}",
+            f"detector.classes={json.dumps(str(summary.classes))}", f"detector.backbone={json.dumps(model['backbone'])}",
+            f"detector.min_size={model['min_size']}", f"detector.max_size={model['max_size']}"]

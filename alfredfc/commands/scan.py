@@ -20,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the counts as one JSON object")
     parser.add_argument("--jsonl", type=Path, help="write one JSON line per episode to this file")
     parser.add_argument("--check-frames", action="store_true", help="reject episodes whose frames are missing/bad")
+    parser.add_argument("--follow-symlinks", action="store_true",
+                        help="read episodes through symlinks that leave the root (default: reject them)")
     parser.add_argument(
         "--manifest",
         type=Path,
@@ -41,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"alfredfc scan: {error}", file=sys.stderr)
         return 2
     splits = tuple(split for split in ALL_SPLITS if split in split_dirs)
-    scans = list(walk_episodes(args.alfred_root, splits, task_types, check_frames=args.check_frames))
+    scans = list(walk_episodes(args.alfred_root, splits, task_types, check_frames=args.check_frames,
+                               follow_external_symlinks=args.follow_symlinks))
     if args.jsonl is not None:
         args.jsonl.parent.mkdir(parents=True, exist_ok=True)
         with open(args.jsonl, "w", encoding="utf-8") as out:

@@ -7,11 +7,12 @@ tokenises exactly as training did.
 from __future__ import annotations
 
 import hashlib
+from collections import Counter
 import shutil
 from pathlib import Path
 
 import torch
-from tokenizers import BertWordPieceTokenizer
+from tokenizers import BertWordPieceTokenizer, normalizers, pre_tokenizers
 
 from alfredfc.model.inputs import Text
 
@@ -48,11 +49,26 @@ def prepare_vocabulary(out_dir: Path, instructions: list[str], vocab: Path | Non
     if vocab is not None:
         shutil.copyfile(vocab, target)
         return target
-    trainer = BertWordPieceTokenizer(lowercase=lowercase)
-    trainer.train_from_iterator(instructions, vocab_size=vocab_size, min_frequency=1,
-                                special_tokens=SPECIAL_TOKENS, show_progress=False)
-    trainer.save_model(str(out_dir))
+    target.write_text("\n".join(train_vocabulary(instructions, vocab_size, lowercase)) + "\n", encoding="utf-8")
     return target
+
+
+def train_vocabulary(instructions: list[str], vocab_size: int, lowercase: bool = True) -> list[str]:
+    """A WordPiece vocabulary from a corpus: the special tokens, every character (word-initial and ``##``), then
+    whole words by falling frequency (ties alphabetical) up to ``vocab_size``.
+
+    HF's WordPiece trainer breaks ties between equally frequent merges differently on every run, so the same corpus
+    gave different vocabularies and different models for one seed; this rule is reproducible, and with the
+    paper's ~650-word instructions it keeps every training word whole (unseen words fall back to pieces).
+    """
+    normalizer = normalizers.BertNormalizer(lowercase=lowercase)
+    splitter = pre_tokenizers.BertPreTokenizer()
+    counts = Counter(word for text in instructions
+                     for word, _ in splitter.pre_tokenize_str(normalizer.normalize_str(text)))
+    characters = sorted({c for word in counts for c in word})
+    vocabulary = SPECIAL_TOKENS + characters + [f"##{c}" for c in characters]
+    words = sorted((w for w in counts if len(w) > 1), key=lambda w: (-counts[w], w))
+    return vocabulary + words[: max(0, vocab_size - len(vocabulary))]
 
 
 def encode(tokenizer: BertWordPieceTokenizer, instructions: list[str]) -> Text:

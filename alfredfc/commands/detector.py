@@ -1,0 +1,102 @@
+"""Train a Faster R-CNN on ALFRED's object and receptacle types from replay frames (``detector train``), and
+measure it (``detector eval``: COCO mAP and the recall of the pairs' target and destination boxes at IoU >= 0.7)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from alfredfc.paths import RECIPES_DIR
+
+TRAIN_RECIPE = RECIPES_DIR / "detector.toml"
+# train flag dest -> recipe key it overrides
+TRAIN_FLAGS = {"splits": "data.alfred_splits", "device": "train.device", "iterations": "train.iterations",
+               "backbone": "model.backbone", "seed": "seed"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="detector_command", required=True, metavar="SUBCOMMAND")
+    train = sub.add_parser("train", help="train a detector on an ALFRED root's replay frames",
+                           description="Train a Faster R-CNN on ALFRED's types; rerun the same command to resume.")
+    train.add_argument("--alfred-root", type=Path, required=True, help="ALFRED root with replay instance masks")
+    train.add_argument("--out", type=Path, required=True, help="output folder (weights, classes, recipe, log)")
+    train.add_argument("--weights", type=Path, help="start weights (a FasterRCNN state dict); default: from scratch")
+    train.add_argument("--recipe", type=Path, default=TRAIN_RECIPE, help="training recipe (default: %(default)s)")
+    train.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                       help="override any recipe key (TOML value syntax); repeatable")
+    train.add_argument("--splits", nargs="+", help="ALFRED splits to train on")
+    train.add_argument("--device", help="cpu or cuda")
+    train.add_argument("--iterations", type=int, help="training steps")
+    train.add_argument("--backbone", choices=("resnet50", "resnet34", "resnet18"))
+    train.add_argument("--seed", type=int)
+    train.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
+    train.add_argument("--force", action="store_true", help="start over in an --out that holds another run")
+    train.set_defaults(run_detector=run_train)
+
+    evaluate = sub.add_parser("eval", help="COCO mAP and the pairs' box recall at IoU >= 0.7, per split",
+                              description="Evaluate detector weights on an ALFRED root.")
+    evaluate.add_argument("--alfred-root", type=Path, required=True)
+    evaluate.add_argument("--weights", type=Path, required=True, help="detector.pth of `detector train`")
+    evaluate.add_argument("--classes", type=Path, help="class names (default: beside the weights)")
+    evaluate.add_argument("--splits", nargs="+", default=["train", "valid_seen", "valid_unseen"])
+    evaluate.add_argument("--backbone", choices=("resnet50", "resnet34", "resnet18"),
+                          help="default: from recipe.json beside the weights")
+    evaluate.add_argument("--frame-stride", type=int, default=5, help="COCO frames: every Nth replayed frame")
+    evaluate.add_argument("--positive-iou", type=float, default=0.7)
+    evaluate.add_argument("--device", help="cpu or cuda")
+    evaluate.add_argument("--threads", type=int)
+    evaluate.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    evaluate.set_defaults(run_detector=run_eval)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    return args.run_detector(args)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from alfredfc.build.detector_weights import DetectorWeightsError
+    from alfredfc.detector.dataset import DetectionDataError
+    from alfredfc.detector.train import DetectorTrainError, TrainRequest, train_detector
+    from alfredfc.recipe import RecipeError, apply_overrides, load_recipe, parse_set_options
+
+    try:
+        overrides = parse_set_options(args.set)
+        overrides.update({key: getattr(args, dest) for dest, key in TRAIN_FLAGS.items()
+                          if getattr(args, dest) is not None})
+        recipe = apply_overrides(load_recipe(args.recipe), overrides)
+        summary = train_detector(TrainRequest(args.alfred_root, args.out, recipe, args.weights, args.force))
+    except (RecipeError, DetectorTrainError, DetectorWeightsError, DetectionDataError, FileNotFoundError) as error:
+        print(f"alfredfc detector train: error: {error}", file=sys.stderr)
+        return 1
+    state = "already trained" if summary.resumed_at == summary.steps else (
+        f"resumed at step {summary.resumed_at}" if summary.resumed_at else "trained")
+    print(f"detector {state}: {summary.steps} steps on {summary.frames} frames in {summary.seconds:.0f} s; "
+          f"loss {summary.first_loss:.3f} (first steps) -> {summary.last_loss:.3f} (last steps)")
+    print(f"weights: {summary.weights}\nclasses: {summary.classes}")
+    return 0
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from alfredfc.build.detect import load_detector
+    from alfredfc.build.detector_weights import DetectorWeightsError
+    from alfredfc.detector.dataset import DetectionDataError
+    from alfredfc.detector.evaluate import EvalRequest, evaluate_detector, format_evaluation, trained_detector_config
+
+    try:
+        config = trained_detector_config(args.weights, args.classes, backbone=args.backbone, device=args.device)
+        request = EvalRequest(args.alfred_root, tuple(args.splits), frame_stride=args.frame_stride,
+                              positive_iou=args.positive_iou)
+        evaluation = evaluate_detector(load_detector(config), request)
+    except (DetectorWeightsError, DetectionDataError, FileNotFoundError, ValueError) as error:
+        print(f"alfredfc detector eval: error: {error}", file=sys.stderr)
+        return 1
+    print(format_evaluation(evaluation))
+    if args.json:
+        args.json.write_text(json.dumps(vars(evaluation), indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return 0

@@ -1,0 +1,76 @@
+"""The detection training set of an ALFRED root: replayed frames with a box for every object of a known type.
+
+Boxes come from the replay instance masks and ``color_to_object_type`` through the oracle's ``visible_objects``
+(every object with at least ``min_area`` visible pixels), so the detector learns exactly the regions the oracle
+region source would give. Frames are every ``frame_stride``-th frame of each usable episode plus the pair's own two
+frames (before the grasp, after the place), where an instance mask exists. Frames are read lazily, one at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from alfredfc.alfred.frames import frame_path, load_frame
+from alfredfc.alfred.walk import EpisodeScan, walk_episodes
+from alfredfc.build.oracle import AUGMENTED_TRAJ, INSTANCE_MASKS, replay_files, visible_objects
+
+
+class DetectionDataError(ValueError):
+    """The root cannot give a detection set (no replayed episode, bad arguments); the message names the root."""
+
+
+@dataclass(frozen=True)
+class DetectionFrame:
+    episode_id: str
+    alfred_split: str
+    episode_dir: Path
+    image_path: Path
+    image_index: int
+
+
+@dataclass(frozen=True, eq=False)
+class FrameTargets:
+    image: np.ndarray  # RGB uint8 HxWx3
+    boxes: np.ndarray  # float32 [n, 4], frame pixels, x2/y2 exclusive
+    labels: np.ndarray  # int64 [n], indices into the class names (never 0)
+
+
+def usable_scans(root: Path, splits: Sequence[str], task_types: Sequence[str]) -> list[EpisodeScan]:
+    """Episodes with a pair and both frames on disk (the ones a build would use)."""
+    return [s for s in walk_episodes(root, tuple(splits), tuple(task_types), check_frames=True) if s.status == "ok"]
+
+
+def detection_frames(scans: Sequence[EpisodeScan], frame_stride: int) -> list[DetectionFrame]:
+    """The frames of replayed episodes that have an instance mask; raises when there is none at all."""
+    if frame_stride < 1:
+        raise DetectionDataError(f"frame_stride must be at least 1, got {frame_stride}")
+    frames = []
+    for scan in scans:
+        episode = scan.pair.episode
+        masks = episode.episode_dir / INSTANCE_MASKS
+        if not (episode.episode_dir / AUGMENTED_TRAJ).is_file() or not masks.is_dir():
+            continue
+        indices = set(range(0, len(episode.image_names), frame_stride))
+        indices |= {scan.pair.target_image_index, scan.pair.destination_image_index}
+        for index in sorted(indices):
+            if (masks / f"{index:09d}.png").is_file():
+                frames.append(DetectionFrame(scan.episode_id, scan.alfred_split, episode.episode_dir,
+                                             frame_path(episode, index), index))
+    if not frames:
+        raise DetectionDataError(
+            f"no replayed frames among {len(scans)} usable episode(s): a detection set needs {INSTANCE_MASKS}/ and "
+            f"{AUGMENTED_TRAJ} beside raw_images/ (ALFRED's augment_trajectories.py, or alfredfc synth --replay-masks)"
+        )
+    return frames
+
+
+def frame_targets(frame: DetectionFrame, class_names: Sequence[str], min_area: int) -> FrameTargets:
+    """The frame's pixels and the boxes of its visible objects whose type is one of ``class_names``."""
+    image = load_frame(frame.image_path)
+    boxes, labels = visible_objects(replay_files(frame.episode_dir, frame.image_index), None, min_area, class_names)
+    known = labels > 0
+    return FrameTargets(image, boxes[known], labels[known])

@@ -1,0 +1,259 @@
+"""``alfredfc detector train``: fine-tune (or train from scratch) a Faster R-CNN v1 on ALFRED's types.
+
+Output folder: ``detector.pth`` (a plain state dict, what ``--detector-weights`` reads), ``detector.classes.txt``
+(``__background__`` + ALFRED's types, what ``--detector-classes`` reads; the build finds it beside the weights),
+``recipe.json`` (the effective recipe and the start weights), ``log.jsonl`` (losses per step) and, while training,
+``checkpoint.pt`` (model, optimizer, step and both RNG states, all tensors or plain numbers: loadable with
+``weights_only=True``). Rerunning with the same recipe resumes from the checkpoint, or returns at once when done.
+
+Batches are drawn with replacement from a seeded generator, so a resumed run draws the batches an uninterrupted run
+would have. Fine-tuning from given weights keeps BatchNorm frozen (small batches would ruin its statistics) and
+re-initialises the class predictor when the weights have another class count (COCO's 91, say).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from alfredfc.alfred.types import ALFRED_TYPES
+from alfredfc.build.detect import detector_model
+from alfredfc.build.detector_weights import BACKGROUND, DetectorWeightsError, file_sha256, save_class_names
+from alfredfc.build.write import write_json_atomic
+from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
+
+WEIGHTS_FILE = "detector.pth"
+CLASSES_FILE = "detector.classes.txt"
+RECIPE_FILE = "recipe.json"
+CHECKPOINT_FILE = "checkpoint.pt"
+LOG_FILE = "log.jsonl"
+PREDICTOR_PREFIX = "roi_heads.box_predictor."
+
+
+class DetectorTrainError(RuntimeError):
+    """Training cannot start or go on; the message names the file or setting."""
+
+
+@dataclass(frozen=True)
+class TrainRequest:
+    alfred_root: Path
+    out: Path
+    recipe: dict  # recipes/detector.toml's layout, overrides applied
+    weights: Path | None = None  # start weights (a FasterRCNN state dict of the same backbone); None: from scratch
+    force: bool = False  # discard an earlier run of another recipe in ``out``
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class TrainSummary:
+    out: Path
+    weights: Path
+    classes: Path
+    frames: int
+    steps: int
+    resumed_at: int  # step the run started from (0: fresh; == steps: already finished)
+    first_loss: float  # mean total loss of the first logged steps (10, or half the log when shorter)
+    last_loss: float  # mean total loss of the last logged steps (as many)
+    seconds: float
+
+
+def class_names() -> tuple[str, ...]:
+    return (BACKGROUND, *ALFRED_TYPES)
+
+
+def train_detector(request: TrainRequest) -> TrainSummary:
+    started = time.perf_counter()
+    out, recipe = Path(request.out), request.recipe
+    data, model_recipe, train = recipe["data"], recipe["model"], recipe["train"]
+    names = class_names()
+    stamp = {"recipe": recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
+             "start_weights": str(request.weights) if request.weights else None,
+             "start_weights_sha256": file_sha256(request.weights) if request.weights else None,
+             "freeze_batch_norm": request.weights is not None}
+    _prepare_out(out, stamp, request.force)
+    frames = detection_frames(usable_scans(request.alfred_root, data["alfred_splits"], data["task_types"]),
+                              int(data["frame_stride"]))
+    save_class_names(out / CLASSES_FILE, names)
+    iterations = int(train["iterations"])
+    if (out / WEIGHTS_FILE).is_file() and not (out / CHECKPOINT_FILE).exists():
+        return TrainSummary(out, out / WEIGHTS_FILE, out / CLASSES_FILE, len(frames), iterations, iterations,
+                            *_loss_ends(out), time.perf_counter() - started)
+
+    device = torch.device(train["device"])
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise DetectorTrainError(f"train.device {train['device']!r} asked for, but torch sees no CUDA device")
+    torch.manual_seed(int(recipe["seed"]))
+    model = detector_model(
+        model_recipe["backbone"], len(names), min_size=int(model_recipe["min_size"]),
+        max_size=int(model_recipe["max_size"]), box_batch_size_per_image=int(train["box_batch_size_per_image"]),
+        rpn_post_nms_top_n_train=int(train["rpn_post_nms_top_n_train"]),
+    )
+    if request.weights is not None:
+        load_start_weights(model, Path(request.weights))
+        _freeze_batch_norm(model)
+    model.to(device)
+    optimizer = torch.optim.SGD([p for p in model.parameters() if p.requires_grad], lr=float(train["learning_rate"]),
+                                momentum=float(train["momentum"]), weight_decay=float(train["weight_decay"]))
+    order = torch.Generator().manual_seed(int(recipe["seed"]))
+    step = _resume(out, model, optimizer, order)
+    resumed_at = step
+    _truncate_log(out, step)
+
+    min_area, batch_size, flip = int(data["min_area"]), int(train["batch_size"]), bool(train["horizontal_flip"])
+    checkpoint_every = int(train["checkpoint_every"])
+    model.train()
+    if request.weights is not None:
+        _freeze_batch_norm(model)
+    bar = tqdm(total=iterations, initial=step, desc="detector train", unit="step", disable=not request.progress)
+    with open(out / LOG_FILE, "a", encoding="utf-8") as log:
+        while step < iterations:
+            rate = learning_rate(step, iterations, float(train["learning_rate"]), int(train["warmup_iterations"]))
+            for group in optimizer.param_groups:
+                group["lr"] = rate
+            picks = torch.randint(len(frames), (batch_size,), generator=order).tolist()
+            flips = (torch.rand(batch_size, generator=order) < 0.5).tolist() if flip else [False] * batch_size
+            images, targets = _batch([frame_targets(frames[i], names, min_area) for i in picks], flips, device)
+            losses = model(images, targets)
+            total = sum(losses.values())
+            values = {k: float(v.detach()) for k, v in losses.items()}
+            if not torch.isfinite(total):
+                raise DetectorTrainError(f"step {step}: the loss is {values}; lower train.learning_rate")
+            optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            optimizer.step()
+            step += 1
+            entry = {"step": step, "lr": rate, "loss": sum(values.values()), **values}
+            log.write(json.dumps(entry) + "\n")
+            log.flush()
+            bar.update(1)
+            bar.set_postfix(loss=f"{entry['loss']:.3f}")
+            if step % checkpoint_every == 0 or step == iterations:
+                _save_checkpoint(out, model, optimizer, order, step)
+    bar.close()
+    _save_atomic({k: v.detach().cpu() for k, v in model.state_dict().items()}, out / WEIGHTS_FILE)
+    (out / CHECKPOINT_FILE).unlink()
+    return TrainSummary(out, out / WEIGHTS_FILE, out / CLASSES_FILE, len(frames), step, resumed_at,
+                        *_loss_ends(out), time.perf_counter() - started)
+
+
+def learning_rate(step: int, iterations: int, base: float, warmup: int) -> float:
+    """Linear warm-up over ``warmup`` steps, then a cosine decay to zero at ``iterations``."""
+    ramp = min(1.0, (step + 1) / warmup) if warmup > 0 else 1.0
+    return base * ramp * 0.5 * (1.0 + math.cos(math.pi * step / iterations))
+
+
+def load_start_weights(model: torch.nn.Module, path: Path) -> list[str]:
+    """Load a state dict into ``model``; the class predictor may differ in size (it is then left as initialised).
+
+    Returns the names of the tensors not taken from the file.
+    """
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise DetectorWeightsError(f"{path}: start weights file not found") from None
+    except Exception as error:  # torch raises several unrelated types for unreadable or unsafe files
+        raise DetectorWeightsError(f"{path}: not a torch state dict loadable with weights_only=True ({error})")
+    if not isinstance(state, Mapping) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise DetectorWeightsError(f"{path}: expected a plain state dict (name -> tensor)")
+    own = model.state_dict()
+    taken = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    skipped = sorted(set(own) - set(taken))
+    foreign = sorted(set(state) - set(own))
+    wrong = [k for k in skipped if not k.startswith(PREDICTOR_PREFIX)] + foreign
+    if wrong:
+        raise DetectorWeightsError(f"{path}: does not fit this Faster R-CNN (check model.backbone): "
+                                   f"{len(wrong)} tensor(s) missing or of another shape, first {wrong[0]!r}")
+    model.load_state_dict(taken, strict=False)
+    return skipped
+
+
+def _freeze_batch_norm(model: torch.nn.Module) -> None:
+    for module in model.modules():
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.eval()
+            for parameter in module.parameters():
+                parameter.requires_grad_(False)
+
+
+def _batch(samples, flips, device):
+    images, targets = [], []
+    for sample, flip in zip(samples, flips):
+        image = torch.from_numpy(sample.image).permute(2, 0, 1).float().div_(255.0)
+        boxes = torch.from_numpy(sample.boxes).reshape(-1, 4)
+        if flip:
+            width = image.shape[2]
+            image = image.flip(2)
+            boxes = torch.stack([width - boxes[:, 2], boxes[:, 1], width - boxes[:, 0], boxes[:, 3]], dim=1)
+        images.append(image.to(device))
+        targets.append({"boxes": boxes.to(device), "labels": torch.from_numpy(sample.labels).to(device)})
+    return images, targets
+
+
+def _prepare_out(out: Path, stamp: dict, force: bool) -> None:
+    """A new folder gets the stamp; a folder of the same run is resumed; another run's folder needs --force."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / RECIPE_FILE
+    if path.is_file():
+        if json.loads(path.read_text(encoding="utf-8")) == json.loads(json.dumps(stamp)):
+            return
+        if not force:
+            raise DetectorTrainError(f"{path}: {out} holds a detector run of another recipe, root or start "
+                                     "weights; choose another --out or pass --force to start over")
+    elif any(out.iterdir()) and not force:
+        raise DetectorTrainError(f"{out}: not empty and not a detector run; choose another --out or pass --force")
+    for name in (WEIGHTS_FILE, CLASSES_FILE, CHECKPOINT_FILE, LOG_FILE):
+        (out / name).unlink(missing_ok=True)
+    write_json_atomic(path, stamp)
+
+
+def _save_checkpoint(out: Path, model, optimizer, order: torch.Generator, step: int) -> None:
+    _save_atomic({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": torch.tensor(step),
+                  "torch_rng": torch.get_rng_state(), "order_rng": order.get_state()}, out / CHECKPOINT_FILE)
+
+
+def _resume(out: Path, model, optimizer, order: torch.Generator) -> int:
+    path = out / CHECKPOINT_FILE
+    if not path.is_file():
+        return 0
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        model.load_state_dict(checkpoint["model"])
+        optimizer.load_state_dict(checkpoint["optimizer"])
+    except Exception as error:  # a truncated or foreign file: say which, do not guess
+        raise DetectorTrainError(f"{path}: cannot resume from this checkpoint ({error}); delete it to start over")
+    torch.set_rng_state(checkpoint["torch_rng"])
+    order.set_state(checkpoint["order_rng"])
+    return int(checkpoint["step"])
+
+
+def _save_atomic(value, path: Path) -> None:
+    partial = path.with_name(path.name + ".tmp")
+    torch.save(value, partial)
+    partial.replace(path)
+
+
+def _loss_ends(out: Path) -> tuple[float, float]:
+    """Mean logged loss of the first and of the last steps (10 each, or half the log when shorter)."""
+    path = out / LOG_FILE
+    text = path.read_text(encoding="utf-8") if path.is_file() else ""
+    losses = [json.loads(line)["loss"] for line in text.splitlines() if line]
+    if not losses:
+        return float("nan"), float("nan")
+    n = max(1, min(10, len(losses) // 2))
+    return sum(losses[:n]) / n, sum(losses[-n:]) / n
+
+
+def _truncate_log(out: Path, step: int) -> None:
+    """Keep the log lines of the steps the checkpoint holds (a crash may have logged a few more)."""
+    path = out / LOG_FILE
+    if path.is_file():
+        lines = [line for line in path.read_text(encoding="utf-8").splitlines()
+                 if line and json.loads(line)["step"] <= step]
+        path.write_text("".join(line + "\n" for line in lines), encoding="utf-8")
