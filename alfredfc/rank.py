@@ -41,8 +41,8 @@ class Ranking:
 
 def as_regions(features: np.ndarray, geometry: np.ndarray, device) -> Regions:
     """[M, ...] candidates -> Regions [M, 1] (one candidate per row)."""
-    f = torch.as_tensor(np.asarray(features, np.float32), device=device)[:, None]
-    g = torch.as_tensor(np.asarray(geometry, np.float32), device=device)[:, None]
+    f = torch.as_tensor(np.array(features, np.float32), device=device)[:, None]
+    g = torch.as_tensor(np.array(geometry, np.float32), device=device)[:, None]
     return Regions(f, g, torch.ones(f.shape[:2], dtype=torch.bool, device=device))
 
 

@@ -15,7 +15,7 @@ from alfredfc.detector import train as train_module
 from alfredfc.detector.train import TrainRequest, class_names, train_detector
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe import apply_overrides, load_recipe
-from tests.conftest import build_args
+from conftest import build_args
 
 TINY = {"model.min_size": 96, "model.max_size": 96, "train.box_batch_size_per_image": 32,
         "train.rpn_post_nms_top_n_train": 100, "train.batch_size": 2, "train.warmup_iterations": 1,

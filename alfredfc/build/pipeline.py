@@ -141,7 +141,9 @@ def _build(request: BuildRequest) -> BuildSummary:
     chunks = [usable[i:i + CHUNK_PAIRS] for i in range(0, len(usable), CHUNK_PAIRS)]
     work = out / WORK
     todo = [i for i in range(len(chunks)) if not _chunk_done(work, i)]
+    started = time.perf_counter()
     detector = _load_detector(recipe) if todo or not (work / "detector.json").is_file() else None
+    seconds["load detector"] = time.perf_counter() - started
     if detector is not None:
         write_json_atomic(work / "detector.json", detector.describe())
     for stage in ("extract", "detect"):

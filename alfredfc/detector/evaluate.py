@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from alfredfc.build.detect import DetectorConfig, RegionDetector
 from alfredfc.build.label import box_iou
-from alfredfc.detector.dataset import FrameTargets, detection_frames, frame_targets, usable_scans
+from alfredfc.detector.dataset import DetectionFrame, FrameTargets, detection_frames, frame_targets, usable_scans
 from alfredfc.detector.train import RECIPE_FILE
 
 COCO_STATS = ("AP", "AP50", "AP75", "AP_small", "AP_medium", "AP_large",
@@ -67,9 +67,10 @@ def found_at_iou(region_boxes: np.ndarray, truth_box: Sequence[float], threshold
 
 def evaluate_detector(detector: RegionDetector, request: EvalRequest) -> DetectorEvaluation:
     scans = usable_scans(request.alfred_root, request.splits, request.task_types)
+    frames = detection_frames(scans, request.frame_stride)
     return DetectorEvaluation(
-        frames=len(detection_frames(scans, request.frame_stride)),
-        coco=coco_map(detector, request, scans),
+        frames=len(frames),
+        coco=coco_map(detector, frames, request.min_area, request.progress),
         recall=pair_recall(detector, request, scans),
         positive_iou=request.positive_iou,
     )
@@ -92,12 +93,11 @@ def pair_recall(detector: RegionDetector, request: EvalRequest, scans) -> dict:
                    "destination": c["destination"] / c["pairs"]} for name, c in sorted(counts.items())}
 
 
-def coco_map(detector: RegionDetector, request: EvalRequest, scans) -> dict:
+def coco_map(detector: RegionDetector, frames: Sequence[DetectionFrame], min_area: int, progress: bool) -> dict:
     """COCOeval (bbox) of the detector's regions on the replayed frames, against their instance-mask boxes."""
     truths, detections = [], []
-    for frame in tqdm(detection_frames(scans, request.frame_stride), desc="coco eval", unit="frame",
-                      disable=not request.progress):
-        truth = frame_targets(frame, detector.class_names, request.min_area)
+    for frame in tqdm(frames, desc="coco eval", unit="frame", disable=not progress):
+        truth = frame_targets(frame, detector.class_names, min_area)
         truths.append(truth)
         detections.append(detector.detect([truth.image])[0])
     return coco_stats(truths, [(d.boxes, d.classes, d.scores) for d in detections], len(detector.class_names))

@@ -1,0 +1,187 @@
+"""Interruptions: a build SIGKILLed at seeded random points of every stage, each rerun resuming the last, ends
+byte-identical to an uninterrupted build; no file is ever visible under its final name half-written; a failed
+write (injected, or a real full tmpfs) is a clear error and the rerun resumes.
+
+Run as a script, this file is the build that kills itself: ``python test_interrupt.py STAGE N BUILD-ARGS...``
+sends SIGKILL to its own process at the N-th event of STAGE (a torn write leaves half a temporary file first).
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from alfredfc.cli import main
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from conftest import build_args  # noqa: E402
+
+LIMIT = ("--limit", "3")
+# stage -> how many events of it a 3-episode build has (the kill point is drawn from 1..n)
+STAGES = {"scan": 20, "extract": 3, "detect": 10, "chunk": 5, "assemble": 7, "samples": 3, "rejects": 1,
+          "manifest": 1, "cleanup": 1}
+
+
+def _die() -> None:
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _write_stage(path: Path) -> str:
+    parts = path.parts
+    if ".work" in parts:
+        return "chunk" if "chunks" in parts or "images" in parts else "state"
+    if "images" in parts or path.name == "pairs.jsonl":
+        return "assemble"
+    if "samples" in parts:
+        return "samples"
+    return path.name.split(".")[0]  # rejects, manifest
+
+
+def _install_kill(stage: str, nth: int) -> None:
+    """Patch the build so that the nth event of ``stage`` kills this process."""
+    from alfredfc.alfred import walk
+    from alfredfc.build import pipeline, write
+
+    count = {"n": 0}
+
+    def due() -> bool:
+        count["n"] += 1
+        return count["n"] == nth
+
+    if stage == "scan":
+        scan = walk._scan
+        walk._scan = lambda *a: _die() if due() else scan(*a)
+    elif stage == "extract":
+        extract = pipeline.extract_pair
+        pipeline.extract_pair = lambda *a: _die() if due() else extract(*a)
+    elif stage == "detect":
+        load = pipeline._load_detector
+
+        def load_and_arm(recipe):
+            detector = load(recipe)
+            forward = detector.regions_for_boxes
+
+            def timed(*a, **k):
+                threading.Timer(0.1 * nth, _die).start()
+                return forward(*a, **k)
+            detector.regions_for_boxes = timed
+            return detector
+        pipeline._load_detector = load_and_arm
+    elif stage == "cleanup":
+        rmtree = pipeline.shutil.rmtree
+
+        def torn_rmtree(path, *a, **k):
+            if Path(path).name == ".work" and due():
+                (Path(path) / "build.json").unlink()
+                _die()
+            return rmtree(path, *a, **k)
+        pipeline.shutil.rmtree = torn_rmtree
+    else:
+        whole = write.write_bytes_atomic
+
+        def torn(path, data):
+            if _write_stage(Path(path)) == stage and due():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.with_name(f"{path.name}.tmp-{os.getpid()}").write_bytes(data[: len(data) // 2])
+                _die()
+            whole(path, data)
+        write.write_bytes_atomic = pipeline.write_bytes_atomic = torn
+
+
+def tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def baseline(synth_root, tmp_path_factory) -> dict[str, bytes]:
+    out = tmp_path_factory.mktemp("uninterrupted") / "out"
+    assert main(build_args(synth_root, out, *LIMIT)) == 0
+    return tree(out)
+
+
+def _assert_nothing_half_written(out: Path, baseline: dict[str, bytes]) -> None:
+    for relative, data in tree(out).items():
+        name = Path(relative).name
+        if ".tmp-" in name or name.endswith(".npy.tmp"):
+            continue  # a temporary name: the next run removes it
+        if relative in baseline:
+            assert data == baseline[relative], f"{relative} is visible but not whole"
+        elif name.endswith(".json"):
+            json.loads(data)
+        elif name.endswith(".npz"):
+            with np.load(out / relative, allow_pickle=False) as chunk:
+                [chunk[key] for key in chunk.files]
+        else:
+            assert name.endswith(".png") and data.endswith(b"IEND\xaeB`\x82"), relative
+
+
+def test_killed_in_every_stage_resumes_to_the_same_bytes(synth_root, baseline, tmp_path):
+    rng = random.Random(20240611)
+    out = tmp_path / "out"
+    for stage, events in STAGES.items():
+        nth = rng.randint(1, events)
+        child = subprocess.run([sys.executable, __file__, stage, str(nth), *build_args(synth_root, out, *LIMIT)],
+                               capture_output=True, text=True, timeout=300)
+        assert child.returncode == -signal.SIGKILL, f"{stage}#{nth} did not kill the build:\n{child.stderr[-2000:]}"
+        assert not (out / "manifest.json").exists() or stage == "cleanup"
+        _assert_nothing_half_written(out, baseline)
+    assert main(build_args(synth_root, out, *LIMIT)) == 0
+    assert tree(out) == baseline
+
+
+def test_a_failed_write_is_a_clear_error_and_the_rerun_resumes(synth_root, baseline, tmp_path, monkeypatch,
+                                                              capsys):
+    from alfredfc.build import pipeline
+
+    whole = pipeline.write_bytes_atomic
+
+    def full_disk(path, data):
+        if _write_stage(Path(path)) == "assemble":
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        whole(path, data)
+
+    out = tmp_path / "out"
+    monkeypatch.setattr(pipeline, "write_bytes_atomic", full_disk)
+    assert main(build_args(synth_root, out, *LIMIT)) == 1
+    error = capsys.readouterr().err
+    assert str(out / "images" / "000000-target.jpg") in error and "No space left on device" in error
+    assert "rerun the same command to resume" in error
+    monkeypatch.setattr(pipeline, "write_bytes_atomic", whole)
+    assert main(build_args(synth_root, out, *LIMIT)) == 0
+    assert "resumed: 1 chunk(s)" in capsys.readouterr().out
+    assert tree(out) == baseline
+
+
+def test_a_full_tmpfs_is_a_clear_error_and_the_rerun_resumes(synth_root, baseline, tmp_path, capsys):
+    mount = tmp_path / "small-disk"
+    mount.mkdir()
+    size = sum(len(data) for data in baseline.values()) // 2
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root); the injected-OSError test covers the error path")
+    try:
+        out = mount / "out"
+        assert main(build_args(synth_root, out, *LIMIT)) == 1
+        error = capsys.readouterr().err
+        assert "No space left on device" in error and f"{out}/" in error and "rerun the same command" in error
+        subprocess.run(["mount", "-o", "remount,size=256m", str(mount)], check=True)
+        assert main(build_args(synth_root, out, *LIMIT)) == 0
+        assert tree(out) == baseline
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
+if __name__ == "__main__":
+    _install_kill(sys.argv[1], int(sys.argv[2]))
+    sys.exit(main(sys.argv[3:]))
