@@ -12,7 +12,7 @@ from alfredfc.cli import main
 from alfredfc.model import ModelConfig, Regions, build_model
 from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary
 from alfredfc.rank import Frame, rank_scene
-from tests.test_data import write_tiny_dataset
+from test_data import write_tiny_dataset
 
 torch.set_num_threads(1)
 TINY = dict(max_tokens=12, hidden=32, heads=4, context_regions=3, region_dim=16, dropout=0.0)

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from alfredfc.cli import main
-from tests.test_data import write_tiny_dataset
+from test_data import write_tiny_dataset
 
 torch.set_num_threads(1)
 TINY_FLAGS = ["--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4", "--context-regions", "4",

@@ -12,6 +12,10 @@ only whole (temporary name, then rename), and a resumed build first removes the 
 failed write (a full disk) stops the build with a BuildError naming the file, and the rerun resumes. ``workers``
 decodes and masks the frames of a chunk in threads; results are taken in input order, so they never change the
 output.
+
+Scale-out: a request with a ``Shard`` runs only its chunks (chunk i belongs to shard i % count; chunk boundaries are
+global, so its chunk files are the one-process build's) and writes ``.work/shard.json`` instead of the final files;
+``alfredfc.build.shard.merge_shards`` gathers the shards' chunks and runs the same ``finish_build``.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,6 +54,7 @@ from alfredfc.build.write import (
 FORMAT_VERSION = 1
 CHUNK_PAIRS = 16  # pairs per resumable unit of work
 WORK = ".work"
+SHARD_MARKER = "shard.json"  # under OUT/.work of a shard build: written when all of its chunks are done
 OUTPUT_ENTRIES = ("manifest.json", "pairs.jsonl", "rejects.jsonl", "samples", "regions", "images", WORK)
 REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")
 TARGET_FRAME, DESTINATION_FRAME = 0, 1
@@ -56,6 +62,21 @@ TARGET_FRAME, DESTINATION_FRAME = 0, 1
 
 class BuildError(RuntimeError):
     """The build cannot start or go on (bad arguments, a foreign output folder, --strict with rejects)."""
+
+
+@dataclass(frozen=True)
+class Shard:
+    """Shard ``index`` of ``count``: the chunks i with i % count == index."""
+
+    index: int
+    count: int
+
+    def __post_init__(self):
+        if self.count < 1 or not 0 <= self.index < self.count:
+            raise BuildError(f"shard index {self.index} of {self.count}: need 0 <= index < count")
+
+    def owns(self, chunk: int) -> bool:
+        return chunk % self.count == self.index
 
 
 @dataclass(frozen=True)
@@ -69,6 +90,7 @@ class BuildRequest:
     progress: bool = True
     workers: int = 1  # threads of the extract stage; never changes the output
     follow_symlinks: bool = False  # read episodes through links that leave the ALFRED root
+    shard: Shard | None = None  # run only this shard's chunks; the final files come from merge_shards
 
 
 @dataclass(frozen=True)
@@ -83,6 +105,16 @@ class BuildSummary:
     resumed_chunks: int = 0
 
 
+@dataclass(frozen=True)
+class ShardSummary:
+    out: Path
+    shard: Shard
+    chunks: int  # chunks of this shard
+    total_chunks: int  # chunks of the whole build
+    seconds: dict
+    resumed_chunks: int
+
+
 @dataclass(frozen=True, eq=False)
 class ExtractedPair:
     """One pair ready for detection: the target frame and the masked destination frame."""
@@ -94,16 +126,23 @@ class ExtractedPair:
     oracle_boxes: tuple | None  # ((target boxes, classes), (destination boxes, classes)) for the oracle
 
 
-def build(request: BuildRequest) -> BuildSummary:
-    """Build (or resume, or find finished) the dataset of ``request``; a failed write becomes a BuildError."""
-    try:
+def build(request: BuildRequest) -> BuildSummary | ShardSummary:
+    """Build (or resume, or find finished) the dataset of ``request``, or only its shard's chunks."""
+    with write_failures_as_build_errors(Path(request.out)):
         return _build(request)
+
+
+@contextmanager
+def write_failures_as_build_errors(out: Path):
+    """A failed write under OUT (or a full disk) becomes a BuildError that says the work is kept for a rerun."""
+    try:
+        yield
     except OSError as error:
-        if not _is_output_failure(error, Path(request.out)):
+        if not _is_output_failure(error, out):
             raise
-        where = error.filename or request.out
+        where = error.filename or out
         raise BuildError(f"{where}: cannot write ({error.strerror or error}); the finished work is kept in "
-                         f"{Path(request.out) / WORK}: free disk space (or fix the cause) and rerun the same command "
+                         f"{out / WORK}: free disk space (or fix the cause) and rerun the same command "
                          "to resume") from error
 
 
@@ -114,15 +153,15 @@ def _is_output_failure(error: OSError, out: Path) -> bool:
     return bool(error.filename) and Path(os.path.realpath(error.filename)).is_relative_to(os.path.realpath(out))
 
 
-def _build(request: BuildRequest) -> BuildSummary:
+def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
     recipe = request.recipe
     out = request.out
     seconds: dict[str, float] = {}
-    key = _build_key(request)
-    if _finished_build_matches(out, key):
-        shutil.rmtree(out / WORK, ignore_errors=True)  # a build killed while it cleaned up after its manifest
-        return _summary_from_manifest(out)
-    _prepare_out(out, key, request.force)
+    key = build_key(request)
+    shard = request.shard
+    if shard is None and finished_build_matches(out, key):
+        return summary_from_manifest(out)
+    prepare_out(out, key if shard is None else {**key, "shard": [shard.index, shard.count]}, request.force)
 
     started = time.perf_counter()
     scans = list(walk_episodes(request.alfred_root, tuple(recipe["source"]["alfred_splits"]),
@@ -139,8 +178,10 @@ def _build(request: BuildRequest) -> BuildSummary:
                          f"{dict(Counter(r['reason'] for r in rejects))})")
 
     chunks = [usable[i:i + CHUNK_PAIRS] for i in range(0, len(usable), CHUNK_PAIRS)]
+    source = {"alfred_root": key["alfred_root"], "episodes": len(scans), "fingerprint": source_fingerprint(scans)}
     work = out / WORK
-    todo = [i for i in range(len(chunks)) if not _chunk_done(work, i)]
+    owned = [i for i in range(len(chunks)) if shard is None or shard.owns(i)]
+    todo = [i for i in owned if not _chunk_done(work, i)]
     started = time.perf_counter()
     detector = _load_detector(recipe) if todo or not (work / "detector.json").is_file() else None
     seconds["load detector"] = time.perf_counter() - started
@@ -151,9 +192,20 @@ def _build(request: BuildRequest) -> BuildSummary:
     with ThreadPoolExecutor(max_workers=max(1, request.workers)) as pool:
         for index in tqdm(todo, desc="extract+detect", unit="chunk", disable=not request.progress):
             _run_chunk(work, index, chunks[index], detector, recipe, seconds, pool)
+    if shard is not None:
+        write_json_atomic(work / SHARD_MARKER, {"build_key": key, "shard": [shard.index, shard.count],
+                                                "chunks": len(chunks), "source": source, "scan_rejects": rejects})
+        return ShardSummary(out, shard, len(owned), len(chunks), seconds, len(owned) - len(todo))
+    return finish_build(request, key, len(chunks), source, rejects, seconds, len(chunks) - len(todo))
 
+
+def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, rejects: list[dict],
+                 seconds: dict, resumed_chunks: int) -> BuildSummary:
+    """The final files from the finished chunks in OUT/.work, the manifest last; then .work goes."""
+    out, recipe, work = request.out, request.recipe, request.out / WORK
+    rejects = list(rejects)
     started = time.perf_counter()
-    pairs, chunk_rejects = _assemble(out, len(chunks), recipe, request.progress)
+    pairs, chunk_rejects = _assemble(out, n_chunks, recipe, request.progress)
     rejects.extend(chunk_rejects)
     _check_strict(request, rejects)
     seconds["assemble"] = time.perf_counter() - started
@@ -167,10 +219,10 @@ def _build(request: BuildRequest) -> BuildSummary:
     write_jsonl_atomic(out / "rejects.jsonl", rejects)
     recall = _recall(out, pairs, recipe)
     _check_strict(request, rejects)
-    _write_manifest(out, request, key, scans, result, recall, json.loads((work / "detector.json").read_text()))
+    _write_manifest(out, request, key, source, result, recall, json.loads((work / "detector.json").read_text()))
     shutil.rmtree(work)
     return BuildSummary(out, len(pairs), Counter(r["reason"] for r in rejects), result.counts, result.shortfalls,
-                        recall, seconds, len(chunks) - len(todo))
+                        recall, seconds, resumed_chunks)
 
 
 # ---------------------------------------------------------------- output folder and resumption
@@ -184,21 +236,25 @@ def _check_strict(request: BuildRequest, rejects: list[dict]) -> None:
                          f"{first['reason']}: {first['message']}")
 
 
-def _build_key(request: BuildRequest) -> dict:
+def build_key(request: BuildRequest) -> dict:
     """What makes two builds the same build: the recipe, the root, the limit and whether links are followed."""
     return {"recipe": request.recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
             "limit": request.limit, "follow_symlinks": request.follow_symlinks, "format_version": FORMAT_VERSION}
 
 
-def _finished_build_matches(out: Path, key: dict) -> bool:
+def finished_build_matches(out: Path, key: dict) -> bool:
+    """OUT holds a finished build of ``key``; leftover .work of a build killed while it cleaned up is removed."""
     path = out / "manifest.json"
     if not path.is_file():
         return False
     manifest = json.loads(path.read_text(encoding="utf-8"))
-    return manifest.get("build_key") == key
+    if manifest.get("build_key") != key:
+        return False
+    shutil.rmtree(out / WORK, ignore_errors=True)
+    return True
 
 
-def _prepare_out(out: Path, key: dict, force: bool) -> None:
+def prepare_out(out: Path, key: dict, force: bool) -> None:
     """Refuse a non-empty folder that is not (a start of) this build, unless --force clears our entries from it."""
     out.mkdir(parents=True, exist_ok=True)
     state = out / WORK / "build.json"
@@ -500,7 +556,7 @@ def source_fingerprint(scans: Sequence[EpisodeScan]) -> str:
     return digest.hexdigest()
 
 
-def _write_manifest(out: Path, request: BuildRequest, key: dict, scans, result, recall: dict,
+def _write_manifest(out: Path, request: BuildRequest, key: dict, source: dict, result, recall: dict,
                     detector: dict) -> None:
     relative = ["pairs.jsonl", "rejects.jsonl"]
     relative += [f"samples/{split}.jsonl" for split in result.samples]
@@ -514,8 +570,7 @@ def _write_manifest(out: Path, request: BuildRequest, key: dict, scans, result, 
         "recipe": request.recipe,
         "seed": request.recipe["seed"],
         "limit": request.limit,
-        "source": {"alfred_root": key["alfred_root"], "episodes": len(scans),
-                   "fingerprint": source_fingerprint(scans)},
+        "source": source,
         "detector": detector,
         "features_dtype": request.recipe["output"]["features_dtype"],
         "counts": result.counts,
@@ -527,7 +582,7 @@ def _write_manifest(out: Path, request: BuildRequest, key: dict, scans, result, 
     write_json_atomic(out / "manifest.json", manifest)
 
 
-def _summary_from_manifest(out: Path) -> BuildSummary:
+def summary_from_manifest(out: Path) -> BuildSummary:
     manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
     rejects = Counter(r["reason"] for r in read_jsonl(out / "rejects.jsonl"))
     pairs = sum(1 for _ in open(out / "pairs.jsonl", encoding="utf-8"))

@@ -1,0 +1,162 @@
+"""Scale-out of the build: merge shard builds into the one-process output, and run the shards under torchrun.
+
+A shard build (``alfredfc build --num-shards N --shard-index I``) leaves its chunk files and ``.work/shard.json``
+in its own folder. ``merge_shards`` checks that the shards are one build (same build key, shards 0..N-1 once
+each, every chunk present), links their chunk files into OUT/.work and runs the build's own ``finish_build``: the
+result is byte-identical to a one-process build. Under torchrun every rank builds shard RANK of WORLD_SIZE into
+OUT/.work/shards/ (OUT on a filesystem all nodes see), and rank 0 merges.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from alfredfc.build.pipeline import (
+    SHARD_MARKER, WORK, BuildError, BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key,
+    finish_build, finished_build_matches, prepare_out, summary_from_manifest, write_failures_as_build_errors,
+)
+from alfredfc.build.write import write_json_atomic
+
+# detector.json entries that may differ between shards without changing their regions
+RUN_ONLY_DETECTOR_KEYS = ("torch_threads",)
+
+
+def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, strict: bool = False,
+                 progress: bool = True) -> BuildSummary:
+    """The finished dataset in ``out`` from the finished shard builds in ``shard_dirs``."""
+    out = Path(out)
+    shard_dirs = [Path(d) for d in shard_dirs]
+    if any(out.resolve() == d.resolve() for d in shard_dirs):
+        raise BuildError(f"{out}: is one of the shards; merge into another folder")
+    markers = [_read_marker(d) for d in shard_dirs]
+    key = _check_shards(shard_dirs, markers)
+    request = BuildRequest(alfred_root=Path(key["alfred_root"]), out=out, recipe=key["recipe"], limit=key["limit"],
+                           force=force, strict=strict, progress=progress, follow_symlinks=key["follow_symlinks"])
+    with write_failures_as_build_errors(out):
+        if finished_build_matches(out, key):
+            return summary_from_manifest(out)
+        prepare_out(out, key, force)
+        started = time.perf_counter()
+        work = out / WORK
+        by_index = sorted(zip(markers, shard_dirs), key=lambda m: m[0]["shard"][0])
+        for marker, shard_dir in by_index:
+            _gather_chunks(shard_dir / WORK, work, range(marker["shard"][0], marker["chunks"], marker["shard"][1]))
+        write_json_atomic(work / "detector.json", _detector_description(shard_dirs))
+        seconds = {"gather": time.perf_counter() - started}
+        first = by_index[0][0]
+        return finish_build(request, key, first["chunks"], first["source"], first["scan_rejects"], seconds, 0)
+
+
+def _read_marker(shard_dir: Path) -> dict:
+    path = shard_dir / WORK / SHARD_MARKER
+    if not path.is_file():
+        raise BuildError(f"{shard_dir}: not a finished shard build (no {WORK}/{SHARD_MARKER}); rerun its "
+                         "`alfredfc build --num-shards N --shard-index I` command to finish it")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise BuildError(f"{path}: not a shard marker ({error})") from error
+
+
+def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
+    """The common build key of the shards; a BuildError when they are not all the shards of one build."""
+    key = markers[0]["build_key"]
+    for shard_dir, marker in zip(shard_dirs, markers):
+        if marker["build_key"] != key or marker["chunks"] != markers[0]["chunks"]:
+            raise BuildError(f"{shard_dir}: a shard of another build than {shard_dirs[0]} (recipe, ALFRED root, "
+                             "limit or format differ)")
+    count = markers[0]["shard"][1]
+    indices = sorted(m["shard"][0] for m in markers)
+    if any(m["shard"][1] != count for m in markers) or indices != list(range(count)):
+        found = ", ".join(f"{m['shard'][0]} of {m['shard'][1]}" for m in markers)
+        raise BuildError(f"shards {found}: need each of shards 0..{count - 1} of {count} exactly once")
+    for shard_dir, marker in zip(shard_dirs, markers):
+        index, count = marker["shard"]
+        for chunk in range(index, marker["chunks"], count):
+            for suffix in (".json", ".npz"):
+                if not (shard_dir / WORK / "chunks" / f"{chunk:06d}{suffix}").is_file():
+                    raise BuildError(f"{shard_dir}: chunk {chunk:06d}{suffix} of shard {index} is missing; rerun "
+                                     "that shard's build command")
+    return key
+
+
+def _gather_chunks(source: Path, work: Path, chunks: range) -> None:
+    """Hard links (copies across filesystems) of the chunk files and their destination images."""
+    for chunk in chunks:
+        names = [f"chunks/{chunk:06d}.npz", f"chunks/{chunk:06d}.json"]
+        names += [p.relative_to(source).as_posix() for p in sorted((source / "images").glob(f"{chunk:06d}-*"))]
+        for name in names:
+            _link_atomic(source / name, work / name)
+
+
+def _link_atomic(source: Path, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    temporary = target.with_name(f"{target.name}.tmp-{os.getpid()}")
+    temporary.unlink(missing_ok=True)
+    try:
+        os.link(source, temporary)
+    except OSError:
+        shutil.copyfile(source, temporary)
+    temporary.replace(target)
+
+
+def _detector_description(shard_dirs: Sequence[Path]) -> dict:
+    """The first shard's detector.json; the others must match it but for run-only entries (thread counts)."""
+    descriptions = [json.loads((d / WORK / "detector.json").read_text(encoding="utf-8")) for d in shard_dirs]
+    comparable = [{k: v for k, v in d.items() if k not in RUN_ONLY_DETECTOR_KEYS} for d in descriptions]
+    for shard_dir, description in zip(shard_dirs, comparable):
+        if description != comparable[0]:
+            changed = sorted(k for k in description.keys() | comparable[0].keys()
+                             if description.get(k) != comparable[0].get(k))
+            raise BuildError(f"{shard_dir}: its detector differs from {shard_dirs[0]}'s in {changed}")
+    return descriptions[0]
+
+
+# ---------------------------------------------------------------- torchrun
+
+def torchrun_ranks() -> tuple[int, int, int] | None:
+    """(RANK, WORLD_SIZE, LOCAL_RANK) when started by torchrun, else None."""
+    if "RANK" not in os.environ or "WORLD_SIZE" not in os.environ:
+        return None
+    return int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"]), int(os.environ.get("LOCAL_RANK", 0))
+
+
+def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
+    """One shard per torchrun rank (on cuda:LOCAL_RANK when the recipe's device is cuda); rank 0 merges and returns
+    the BuildSummary, the other ranks their ShardSummary."""
+    import torch
+    import torch.distributed as dist
+
+    ranks = torchrun_ranks()
+    if ranks is None:
+        raise BuildError("--distributed: RANK and WORLD_SIZE are not set; start the build with torchrun")
+    rank, world, local_rank = ranks
+    device = str(request.recipe["detector"]["device"])
+    if device not in ("cpu", "cuda"):
+        raise BuildError(f"--distributed: detector device {device!r}; use cpu or cuda (rank r takes cuda:LOCAL_RANK)")
+    if device == "cuda":
+        torch.cuda.set_device(local_rank)  # "cuda" now means this rank's GPU, and detector.json still says "cuda"
+    out = Path(request.out)
+    dist.init_process_group("nccl" if device == "cuda" else "gloo")
+    try:
+        if finished_build_matches(out, build_key(request)):
+            return summary_from_manifest(out)
+        if rank == 0:
+            with write_failures_as_build_errors(out):
+                prepare_out(out, build_key(request), request.force)
+        dist.barrier()
+        shard_dirs = [out / WORK / "shards" / f"{r:05d}-of-{world:05d}" for r in range(world)]
+        shard_summary = build(dataclasses.replace(request, out=shard_dirs[rank], shard=Shard(rank, world),
+                                                  force=False, progress=request.progress and rank == 0))
+        dist.barrier()
+        if rank != 0:
+            return shard_summary
+        return merge_shards(out, shard_dirs, strict=request.strict, progress=request.progress)
+    finally:
+        dist.destroy_process_group()
