@@ -13,6 +13,7 @@ import sys
 # (command name, module under alfredfc.commands, one-line help)
 COMMANDS: list[tuple[str, str, str]] = [
     ("build", "build", "build the ALFRED-fc dataset from an ALFRED root"),
+    ("merge", "merge", "join the shard builds of `build --num-shards N --shard-index I` into the finished dataset"),
     ("demo", "demo", "synthesise a small ALFRED root and build ALFRED-fc from it (the whole pipeline in minutes)"),
     ("detector", "detector", "train a Faster R-CNN on ALFRED's types from replay frames; evaluate one (mAP, recall)"),
     ("synth", "synth", "write a synthetic ALFRED root (real layout and schema, rendered frames, masks, instructions)"),

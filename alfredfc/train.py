@@ -5,6 +5,11 @@ Per seed, ``RUN/seed-<s>/`` holds ``config.json`` (the effective recipe, dataset
 state at the best validation accuracy), ``metrics.json`` and ``curve.png``. ``RUN/summary.json`` has the test
 accuracy over seeds as mean +- std (sample std), as in the paper's Table I. Checkpoints are plain state dicts,
 loaded with ``torch.load(weights_only=True)``. Accuracy is on y = y_targ AND y_dest.
+
+Under torchrun each of the WORLD_SIZE processes trains on its slice of every step's batch through
+DistributedDataParallel (gloo on CPU, nccl on cuda:LOCAL_RANK), so the averaged gradient is the one-process
+batch's; every rank evaluates the whole validation split (the same model, the same numbers, no waiting), and only
+rank 0 writes files.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import statistics
 import sys
 from dataclasses import dataclass
@@ -19,6 +25,8 @@ from functools import partial
 from pathlib import Path
 
 import torch
+import torch.distributed as dist
+from torch import nn
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
@@ -36,6 +44,14 @@ FLAG_KEYS = {
     "steps": "train.steps", "eval_every": "train.eval_every", "batch_size": "train.batch_size", "lr": "train.lr",
     "vocab": "tokenizer.vocab", "vocab_size": "tokenizer.vocab_size",
 }
+
+
+@dataclass(frozen=True)
+class Ranks:
+    """This process's place in a torchrun job; Ranks(0, 1) is a plain one-process run."""
+
+    rank: int = 0
+    world: int = 1
 
 
 @dataclass(frozen=True)
@@ -179,8 +195,9 @@ def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]
         stored = json.loads(stored_path.read_text())
         if without_steps({k: stored.get(k) for k in identity}) != without_steps(identity):
             raise ValueError(f"{stored_path}: the run there has another configuration; use another --run-dir")
-        stored["recipe"] = recipe  # a resume may raise train.steps
-        stored_path.write_text(json.dumps(stored, indent=1))
+        if stored["recipe"] != recipe:  # a resume may raise train.steps (other ranks read, never rewrite, it)
+            stored["recipe"] = recipe
+            stored_path.write_text(json.dumps(stored, indent=1))
         tokenizer = load_tokenizer(seed_dir / "vocab.txt", recipe["model"]["max_tokens"],
                                    recipe["tokenizer"]["lowercase"], stored["vocab_sha256"])
         return stored, tokenizer
@@ -195,10 +212,35 @@ def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]
     return stored, tokenizer
 
 
-def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device) -> dict:
-    seed_dir.mkdir(parents=True, exist_ok=True)
-    stored, tokenizer = prepare_seed_dir(config, seed_dir)
+class TrainingObjective(nn.Module):
+    """The model with its loss, so that DistributedDataParallel's forward (which arms its gradient all-reduce)
+    covers the whole training step."""
+
+    def __init__(self, model: nn.Module, lambda_targ: float, lambda_dest: float):
+        super().__init__()
+        self.model, self.lambda_targ, self.lambda_dest = model, lambda_targ, lambda_dest
+
+    def forward(self, batch):
+        return compute_outputs(self.model, batch, self.lambda_targ, self.lambda_dest)
+
+
+def rank_slice(indices: list[int], ranks: Ranks) -> list[int]:
+    """This rank's share of a step's batch; the shares of all ranks are the batch."""
+    if len(indices) % ranks.world:
+        raise ValueError(f"train.batch_size {len(indices)} is not a multiple of the {ranks.world} torchrun processes")
+    return indices[ranks.rank::ranks.world]
+
+
+def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks: Ranks = Ranks()) -> dict | None:
+    """Train one seed; returns its metrics (None on ranks other than 0, which write nothing)."""
     train_cfg = config.recipe["train"]
+    if ranks.rank == 0:
+        seed_dir.mkdir(parents=True, exist_ok=True)
+        stored, tokenizer = prepare_seed_dir(config, seed_dir)
+    if ranks.world > 1:
+        dist.barrier()  # config.json and vocab.txt are written
+    if ranks.rank != 0:
+        stored, tokenizer = prepare_seed_dir(config, seed_dir)
     model_config = ModelConfig.from_dict(stored["model"])
     torch.manual_seed(config.seed)
     model = build_model(model_config).to(device)
@@ -220,14 +262,20 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device) -> dic
     tokenize = make_tokenize(tokenizer)
     print(f"{config.kind} seed {config.seed}: {parameters:,} trainable parameters, starting at step {step}",
           file=sys.stderr)
+    objective = TrainingObjective(model, train_cfg["lambda_targ"], train_cfg["lambda_dest"])
+    if ranks.world > 1:
+        objective = nn.parallel.DistributedDataParallel(objective,
+                                                        device_ids=[device.index] if device.type == "cuda" else None)
     losses = []
-    bar = tqdm(total=train_cfg["steps"], initial=step, desc=f"{config.kind} seed {config.seed}", disable=None)
+    bar = tqdm(total=train_cfg["steps"], initial=step, desc=f"{config.kind} seed {config.seed}",
+               disable=None if ranks.rank == 0 else True)
     while step < train_cfg["steps"]:
         model.train()
-        items = [train_set[i] for i in batch_indices(step, train_cfg["batch_size"], len(train_set), config.seed)]
+        indices = batch_indices(step, train_cfg["batch_size"], len(train_set), config.seed)
+        items = [train_set[i] for i in rank_slice(indices, ranks)]
         batch = collate(items, tokenize).to(device)
         with autocast(device):
-            outputs = compute_outputs(model, batch, train_cfg["lambda_targ"], train_cfg["lambda_dest"])
+            outputs = objective(batch)
         optimizer.zero_grad(set_to_none=True)
         outputs.loss.backward()
         optimizer.step()
@@ -237,15 +285,18 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device) -> dic
         if step % train_cfg["eval_every"] == 0 or step == train_cfg["steps"]:
             val = evaluate(model, val_set, tokenizer, device, train_cfg["eval_batch_size"])
             best = max((h["val_accuracy"] for h in history), default=-1.0)
-            history.append({"step": step, "train_loss": sum(losses) / max(len(losses), 1),
+            history.append({"step": step, "train_loss": mean_over_ranks(sum(losses) / max(len(losses), 1), ranks),
                             "val_loss": val["loss"], "val_accuracy": val["accuracy"]})
             losses = []
-            if val["accuracy"] > best:
+            if ranks.rank == 0 and val["accuracy"] > best:
                 torch.save(model.state_dict(), seed_dir / "best.pt")
-            torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
-                        "rng": torch.get_rng_state(), "history": history}, last_path)
+            if ranks.rank == 0:
+                torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step,
+                            "rng": torch.get_rng_state(), "history": history}, last_path)
             bar.set_postfix(val_acc=f"{val['accuracy']:.3f}")
     bar.close()
+    if ranks.rank != 0:
+        return None
     best_entry = max(history, key=lambda h: h["val_accuracy"])  # first of equal maxima = the saved best.pt
     model.load_state_dict(torch.load(seed_dir / "best.pt", weights_only=True, map_location=device))
     test = evaluate(model, FetchCarryDataset(config.data, "test", K), tokenizer, device,
@@ -256,6 +307,30 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device) -> dic
     (seed_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
     write_curve(history, seed_dir / "curve.png")
     return metrics
+
+
+def mean_over_ranks(value: float, ranks: Ranks) -> float:
+    """The mean of ``value`` over the torchrun processes (each rank's loss is over its slice of the batch)."""
+    if ranks.world == 1:
+        return value
+    total = torch.tensor([value], dtype=torch.float64)
+    dist.all_reduce(total)  # a CPU tensor: gloo, which init_torchrun gives the group on cuda too
+    return float(total) / ranks.world
+
+
+def init_torchrun(device_name: str) -> tuple[Ranks, torch.device]:
+    """Join the torchrun job when RANK/WORLD_SIZE are set (cuda:LOCAL_RANK on cuda), else a one-process run."""
+    if "RANK" not in os.environ or "WORLD_SIZE" not in os.environ:
+        return Ranks(), torch.device(device_name)
+    ranks = Ranks(int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"]))
+    if device_name == "cuda":
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+        torch.cuda.set_device(device)
+        dist.init_process_group("cpu:gloo,cuda:nccl")
+    else:
+        device = torch.device("cpu")
+        dist.init_process_group("gloo")
+    return ranks, device
 
 
 def load_trained(seed_dir: Path, device: torch.device):
@@ -323,13 +398,18 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         raise RuntimeError("--device cuda: no CUDA device is available")
-    device = torch.device(args.device)
     recipe = effective_recipe(args)
     run_dir = args.run_dir or Path("runs") / args.model
-    runs = []
-    for seed in range(args.seed, args.seed + args.seeds):
-        config = TrainConfig(str(args.data), args.model, seed, args.shuffle_labels, recipe)
-        runs.append(train_seed(config, run_dir / f"seed-{seed}", device))
+    ranks, device = init_torchrun(args.device)
+    try:
+        runs = [train_seed(TrainConfig(str(args.data), args.model, seed, args.shuffle_labels, recipe),
+                           run_dir / f"seed-{seed}", device, ranks)
+                for seed in range(args.seed, args.seed + args.seeds)]
+    finally:
+        if ranks.world > 1:
+            dist.destroy_process_group()
+    if ranks.rank != 0:
+        return 0
     summary = summarise(args.model, runs)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     print(format_summary(summary))

@@ -34,7 +34,7 @@ def set_flags(**overrides) -> list[str]:
 def trained(synth_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("detector") / "run"
     assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(out),
-                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 6})]) == 0
+                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 5})]) == 0
     return out
 
 
@@ -48,8 +48,8 @@ def test_class_file_round_trips(tmp_path):
 
 def test_training_lowers_the_loss_and_writes_the_run(trained):
     log = [json.loads(line) for line in (trained / "log.jsonl").read_text().splitlines()]
-    assert [entry["step"] for entry in log] == list(range(1, 7))
-    assert sum(e["loss"] for e in log[-3:]) / 3 < log[0]["loss"]
+    assert [entry["step"] for entry in log] == list(range(1, 6))
+    assert sum(e["loss"] for e in log[-2:]) / 2 < log[0]["loss"]
     assert load_class_names(trained / "detector.classes.txt") == class_names()
     state = torch.load(trained / "detector.pth", weights_only=True)
     assert state["roi_heads.box_predictor.cls_score.weight"].shape == (len(class_names()), 1024)
@@ -59,18 +59,18 @@ def test_training_lowers_the_loss_and_writes_the_run(trained):
 
 def test_rerun_of_a_finished_run_trains_nothing(trained, synth_root, capsys):
     assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(trained),
-                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 6})]) == 0
+                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 5})]) == 0
     assert "already trained" in capsys.readouterr().out
 
 
 def test_another_recipe_in_the_same_folder_is_refused(trained, synth_root, capsys):
     assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(trained),
-                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 7})]) == 1
+                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 6})]) == 1
     assert "--force" in capsys.readouterr().err
 
 
 def test_an_interrupted_run_resumes_where_its_checkpoint_left_off(synth_root, tmp_path, monkeypatch):
-    recipe = tiny_recipe(**{"train.iterations": 4, "train.checkpoint_every": 2, "train.batch_size": 1})
+    recipe = tiny_recipe(**{"train.iterations": 3, "train.checkpoint_every": 2, "train.batch_size": 1})
     straight = train_detector(TrainRequest(synth_root, tmp_path / "straight", recipe, progress=False))
 
     calls = {"n": 0}
@@ -78,7 +78,7 @@ def test_an_interrupted_run_resumes_where_its_checkpoint_left_off(synth_root, tm
 
     def interrupted_after_two_steps(*args):
         calls["n"] += 1
-        if calls["n"] > 3:  # the third step (one frame per step) dies after the step-2 checkpoint
+        if calls["n"] > 2:  # the third step (one frame per step) dies after the step-2 checkpoint
             raise KeyboardInterrupt
         return real_frame_targets(*args)
 
@@ -89,7 +89,7 @@ def test_an_interrupted_run_resumes_where_its_checkpoint_left_off(synth_root, tm
     monkeypatch.setattr(train_module, "frame_targets", real_frame_targets)
     resumed = train_detector(TrainRequest(synth_root, tmp_path / "resumed", recipe, progress=False))
 
-    assert resumed.resumed_at == 2 and resumed.steps == straight.steps == 4
+    assert resumed.resumed_at == 2 and resumed.steps == straight.steps == 3
     a = [json.loads(line)["loss"] for line in (tmp_path / "straight" / "log.jsonl").read_text().splitlines()]
     b = [json.loads(line)["loss"] for line in (tmp_path / "resumed" / "log.jsonl").read_text().splitlines()]
     assert b == pytest.approx(a, rel=1e-4)

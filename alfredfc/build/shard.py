@@ -71,6 +71,9 @@ def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
         if marker["build_key"] != key or marker["chunks"] != markers[0]["chunks"]:
             raise BuildError(f"{shard_dir}: a shard of another build than {shard_dirs[0]} (recipe, ALFRED root, "
                              "limit or format differ)")
+        if marker["source"] != markers[0]["source"] or marker["scan_rejects"] != markers[0]["scan_rejects"]:
+            raise BuildError(f"{shard_dir}: read other ALFRED files than {shard_dirs[0]} (the root changed between "
+                             "the shard builds; rebuild the shards from the same root)")
     count = markers[0]["shard"][1]
     indices = sorted(m["shard"][0] for m in markers)
     if any(m["shard"][1] != count for m in markers) or indices != list(range(count)):
@@ -143,7 +146,7 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
     if device == "cuda":
         torch.cuda.set_device(local_rank)  # "cuda" now means this rank's GPU, and detector.json still says "cuda"
     out = Path(request.out)
-    dist.init_process_group("nccl" if device == "cuda" else "gloo")
+    dist.init_process_group("gloo")  # only barriers pass between the ranks: no GPU collective is needed
     try:
         if finished_build_matches(out, build_key(request)):
             return summary_from_manifest(out)

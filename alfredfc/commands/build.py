@@ -1,6 +1,8 @@
 """Build the ALFRED-fc dataset from an ALFRED root: pairs, masked frames, Faster R-CNN regions, labels, samples,
 splits, manifest. Recipe values come from --recipe (default recipes/alfred-fc.toml); the flags below and
-repeated --set section.key=value override them. An interrupted build resumes when rerun with the same arguments."""
+repeated --set section.key=value override them. An interrupted build resumes when rerun with the same arguments.
+Scale-out: --num-shards N --shard-index I builds one shard (then `alfredfc merge`), or --distributed under torchrun
+builds one shard per rank and merges on rank 0."""
 
 from __future__ import annotations
 
@@ -56,6 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--follow-symlinks", action="store_true",
                         help="read episodes through symlinks that leave the ALFRED root (default: reject them)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--num-shards", type=int, help="split the build into N shards (with --shard-index)")
+    parser.add_argument("--shard-index", type=int, help="build only shard I (0..N-1); `alfredfc merge` joins them")
+    parser.add_argument("--distributed", action="store_true",
+                        help="under torchrun: shard RANK of WORLD_SIZE per process (cuda:LOCAL_RANK with "
+                             "--device cuda), rank 0 merges into --out")
     add_recipe_arguments(parser)
 
 
@@ -74,7 +81,8 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
     """Build and print the summary; returns the BuildSummary (the demo reuses this)."""
     import torch
 
-    from alfredfc.build.pipeline import BuildError, BuildRequest, build
+    from alfredfc.build.pipeline import BuildError, BuildRequest, ShardSummary, build
+    from alfredfc.build.shard import build_distributed
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -82,10 +90,35 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
         raise BuildError(f"--workers must be at least 1, got {args.workers}")
     request = BuildRequest(alfred_root=alfred_root, out=args.out, recipe=effective_recipe(args),
                            limit=args.limit, force=args.force, strict=args.strict, workers=args.workers,
-                           follow_symlinks=getattr(args, "follow_symlinks", False))  # demo has no such flag
-    summary = build(request)
-    print(format_summary(summary))
+                           follow_symlinks=getattr(args, "follow_symlinks", False),  # demo has no such flag
+                           shard=requested_shard(args))
+    summary = build_distributed(request) if getattr(args, "distributed", False) else build(request)
+    print(format_shard_summary(summary) if isinstance(summary, ShardSummary) else format_summary(summary))
     return summary
+
+
+def requested_shard(args: argparse.Namespace):
+    """The Shard of --num-shards/--shard-index (both or neither; not with --distributed), or None."""
+    from alfredfc.build.pipeline import BuildError, Shard
+
+    count, index = getattr(args, "num_shards", None), getattr(args, "shard_index", None)
+    if count is None and index is None:
+        return None
+    if count is None or index is None:
+        raise BuildError("--num-shards and --shard-index go together")
+    if getattr(args, "distributed", False):
+        raise BuildError("--distributed picks the shard from torchrun's RANK; drop --num-shards/--shard-index")
+    return Shard(index, count)
+
+
+def format_shard_summary(summary) -> str:
+    shard = summary.shard
+    lines = [f"ALFRED-fc shard {shard.index} of {shard.count} in {summary.out}: {summary.chunks} of "
+             f"{summary.total_chunks} chunks done ({summary.resumed_chunks} from earlier work); join the shards "
+             "with `alfredfc merge --out OUT SHARD_DIR...`"]
+    if summary.seconds:
+        lines.append("stage seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in summary.seconds.items()))
+    return "\n".join(lines)
 
 
 def format_summary(summary) -> str:

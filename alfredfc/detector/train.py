@@ -99,8 +99,7 @@ def train_detector(request: TrainRequest) -> TrainSummary:
         load_start_weights(model, Path(request.weights))
         _freeze_batch_norm(model)
     model.to(device)
-    optimizer = torch.optim.SGD([p for p in model.parameters() if p.requires_grad], lr=float(train["learning_rate"]),
-                                momentum=float(train["momentum"]), weight_decay=float(train["weight_decay"]))
+    optimizer = make_optimizer([p for p in model.parameters() if p.requires_grad], train)
     order = torch.Generator().manual_seed(int(recipe["seed"]))
     step = _resume(out, model, optimizer, order)
     resumed_at = step
@@ -141,6 +140,16 @@ def train_detector(request: TrainRequest) -> TrainSummary:
     (out / CHECKPOINT_FILE).unlink()
     return TrainSummary(out, out / WEIGHTS_FILE, out / CLASSES_FILE, len(frames), step, resumed_at,
                         *_loss_ends(out), time.perf_counter() - started)
+
+
+def make_optimizer(parameters: list[torch.nn.Parameter], train: Mapping) -> torch.optim.Optimizer:
+    """``train.optimizer``: "sgd" (with ``momentum``; fine-tuning) or "adamw" (from scratch in few steps: the demo)."""
+    name, rate, decay = train["optimizer"], float(train["learning_rate"]), float(train["weight_decay"])
+    if name == "sgd":
+        return torch.optim.SGD(parameters, lr=rate, momentum=float(train["momentum"]), weight_decay=decay)
+    if name == "adamw":
+        return torch.optim.AdamW(parameters, lr=rate, weight_decay=decay)
+    raise DetectorTrainError(f"train.optimizer must be 'sgd' or 'adamw', got {name!r}")
 
 
 def learning_rate(step: int, iterations: int, base: float, warmup: int) -> float:
