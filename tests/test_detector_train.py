@@ -19,7 +19,7 @@ from conftest import build_args
 
 TINY = {"model.min_size": 96, "model.max_size": 96, "train.box_batch_size_per_image": 32,
         "train.rpn_post_nms_top_n_train": 100, "train.batch_size": 2, "train.warmup_iterations": 1,
-        "train.learning_rate": 0.01, "data.frame_stride": 1000}
+        "train.learning_rate": 0.001, "data.frame_stride": 1000}
 
 
 def tiny_recipe(**overrides) -> dict:

@@ -15,6 +15,7 @@ import os
 import shutil
 import time
 from collections.abc import Sequence
+from datetime import timedelta
 from pathlib import Path
 
 from alfredfc.build.pipeline import (
@@ -25,6 +26,8 @@ from alfredfc.build.write import write_json_atomic
 
 # detector.json entries that may differ between shards without changing their regions
 RUN_ONLY_DETECTOR_KEYS = ("torch_threads",)
+# the ranks wait at a barrier while the slowest shard detects: torch's default 30 minutes would end a large build
+BARRIER_TIMEOUT = timedelta(days=7)
 
 
 def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, strict: bool = False,
@@ -47,7 +50,7 @@ def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, str
         by_index = sorted(zip(markers, shard_dirs), key=lambda m: m[0]["shard"][0])
         for marker, shard_dir in by_index:
             _gather_chunks(shard_dir / WORK, work, range(marker["shard"][0], marker["chunks"], marker["shard"][1]))
-        write_json_atomic(work / "detector.json", _detector_description(shard_dirs))
+        write_json_atomic(work / "detector.json", _detector_description([d for _, d in by_index]))
         seconds = {"gather": time.perf_counter() - started}
         first = by_index[0][0]
         return finish_build(request, key, first["chunks"], first["source"], first["scan_rejects"], seconds, 0)
@@ -110,7 +113,8 @@ def _link_atomic(source: Path, target: Path) -> None:
 
 
 def _detector_description(shard_dirs: Sequence[Path]) -> dict:
-    """The first shard's detector.json; the others must match it but for run-only entries (thread counts)."""
+    """Shard 0's detector.json (``shard_dirs`` in shard order); the others must match it but for run-only entries
+    (thread counts)."""
     descriptions = [json.loads((d / WORK / "detector.json").read_text(encoding="utf-8")) for d in shard_dirs]
     comparable = [{k: v for k, v in d.items() if k not in RUN_ONLY_DETECTOR_KEYS} for d in descriptions]
     for shard_dir, description in zip(shard_dirs, comparable):
@@ -146,7 +150,7 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
     if device == "cuda":
         torch.cuda.set_device(local_rank)  # "cuda" now means this rank's GPU, and detector.json still says "cuda"
     out = Path(request.out)
-    dist.init_process_group("gloo")  # only barriers pass between the ranks: no GPU collective is needed
+    dist.init_process_group("gloo", timeout=BARRIER_TIMEOUT)  # only barriers pass between ranks: no GPU needed
     try:
         if finished_build_matches(out, build_key(request)):
             return summary_from_manifest(out)

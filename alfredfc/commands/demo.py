@@ -14,6 +14,9 @@ from alfredfc.commands.build import add_recipe_arguments, run_build
 from alfredfc.paths import RECIPES_DIR
 
 DETECTOR_SEED_OFFSET = 1000  # the detector's root never shares a seed (or an episode) with the demo's root
+# The build's inference settings for the demo detector: on an unseen root these raised the recall at IoU >= 0.7
+# from 0% / 29% (target / destination, torchvision's 0.05 and 1000 proposals) to 2% / 44% (README).
+TRAINED_DETECTOR_BUILD = ("detector.score_threshold=0.01", "detector.rpn_post_nms_top_n=300")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,4 +74,4 @@ def _trained_detector_settings(args: argparse.Namespace) -> list[str]:
     return ["regions.source=fasterrcnn_resnet50_fpn", "detector.random_init=false",
             f"detector.weights={json.dumps(str(summary.weights))}",
             f"detector.classes={json.dumps(str(summary.classes))}", f"detector.backbone={json.dumps(model['backbone'])}",
-            f"detector.min_size={model['min_size']}", f"detector.max_size={model['max_size']}"]
+            f"detector.min_size={model['min_size']}", f"detector.max_size={model['max_size']}", *TRAINED_DETECTOR_BUILD]
