@@ -192,3 +192,32 @@ def test_config_recipe_round_trip_and_strict_keys():
         DetectorConfig.from_recipe({**recipe, "threads": 2})
     with pytest.raises(ValueError, match="max_regions"):
         dataclasses.replace(config, max_regions=0)
+
+
+def test_amp_key_round_trips_and_is_refused_off_cuda():
+    recipe = dataclasses.replace(CONFIG, random_init=False, device="cuda", amp=True).to_recipe()
+    assert recipe["amp"] is True and DetectorConfig.from_recipe(recipe).amp is True
+    with pytest.raises(ValueError, match="amp needs a cuda device.*'cpu'"):
+        DetectorConfig.from_recipe({**recipe, "device": "cpu"})
+    with pytest.raises(ValueError, match="amp must be true or false"):
+        dataclasses.replace(CONFIG, amp="yes")
+    with pytest.raises(ValueError, match="missing keys \\['amp'\\]"):
+        DetectorConfig.from_recipe({k: v for k, v in recipe.items() if k != "amp"})
+    assert load_detector(CONFIG).describe()["amp"] == "off"
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="float16 autocast of the backbone needs CUDA")
+def test_amp_on_cuda_gives_float32_features_close_to_float32_run():
+    frames = [render_frame(seed) for seed in range(4)]
+    exact = load_detector(dataclasses.replace(CONFIG, device="cuda"))
+    mixed = load_detector(dataclasses.replace(CONFIG, device="cuda", amp=True))
+    assert mixed.describe()["amp"] == "float16 backbone+FPN"
+    truth = [np.array([[20.0, 30.0, 120.0, 160.0]], np.float32)] * len(frames)
+    classes = [np.array([1])] * len(frames)
+    a = exact.regions_for_boxes(frames, truth, classes)
+    b = mixed.regions_for_boxes(frames, truth, classes)
+    for x, y in zip(a, b):
+        assert y.features.dtype == np.float32 and np.array_equal(x.boxes, y.boxes)
+        scale = np.abs(x.features).max()
+        assert np.abs(x.features - y.features).max() <= 0.05 * scale
+    assert all(r.features.dtype == np.float32 for r in mixed.detect(frames))

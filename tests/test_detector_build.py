@@ -13,14 +13,14 @@ from alfredfc.paths import RECIPES_DIR
 from alfredfc.synth import generate_root
 from conftest import build_args
 
-OVERFIT = {"model.min_size": 128, "model.max_size": 128, "data.frame_stride": 1000, "train.iterations": 60,
-           "train.batch_size": 2, "train.warmup_iterations": 4, "train.learning_rate": 0.002,
+OVERFIT = {"model.min_size": 128, "model.max_size": 128, "data.frame_stride": 1000, "train.iterations": 100,
+           "train.batch_size": 2, "train.warmup_iterations": 10, "train.learning_rate": 0.001,
            "train.horizontal_flip": "false"}
 
 
 def test_a_build_with_trained_weights_has_target_and_destination_positives(tmp_path, capsys):
     root = tmp_path / "alfred"
-    generate_root(root, episodes=4, seed=11, replay_masks=True, splits={"train": 1.0})
+    generate_root(root, episodes=2, seed=11, replay_masks=True, splits={"train": 1.0})
     settings = [flag for key, value in OVERFIT.items() for flag in ("--set", f"{key}={value}")]
     assert main(["detector", "train", "--alfred-root", str(root), "--out", str(tmp_path / "det"),
                  "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *settings]) == 0

@@ -18,6 +18,9 @@ from alfredfc.alfred.walk import walk_episodes
 from alfredfc.cli import main
 from alfredfc.synth import generate_root
 from alfredfc.synth.catalog import COLOURS, RECEPTACLES
+from alfredfc.synth.episode import (MIN_VISIBLE_FRACTION, FrameRenderer, Shot, draw_episode, interaction_args,
+                                    interaction_masks, low_actions)
+from alfredfc.synth.layout import plan_episode
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
 EPISODES = 12
@@ -211,3 +214,25 @@ def test_bad_arguments_are_refused(tmp_path, summary):
         generate_root(tmp_path / "a", 2, seed=1, splits={"test": 1.0})
     with pytest.raises(FileExistsError, match="full_2.1.0"):
         generate_root(summary.root, 1, seed=1)
+
+
+def test_held_target_never_hides_the_object_acted_on():
+    """Seed 11, episode 7 of 100 (scene 316): the first draw puts the dresser drawer wholly behind the held mug,
+    which crashed generate_root; the episode is redrawn from the same rng, deterministically."""
+    first = np.random.default_rng([11, 3, 7])
+    plan = plan_episode(first, 316)
+    actions = low_actions(first, plan)
+    assert interaction_masks(actions, FrameRenderer(plan)) is None
+    opened = next(a for a in actions if a.discrete_action == "OpenObject")
+    _, labels = FrameRenderer(plan).shot(opened.shots[0])
+    assert not (labels == opened.acts_on.thing.label).any()  # the cause: fully covered, an empty mask
+
+    plan, actions, renderer, masks = draw_episode(np.random.default_rng([11, 3, 7]), 316)
+    again = draw_episode(np.random.default_rng([11, 3, 7]), 316)
+    assert again[0] == plan and all(np.array_equal(again[3][k], masks[k]) for k in masks)
+    assert sorted(masks) == [i for i, a in enumerate(actions) if a.acts_on is not None]
+    for index, mask in masks.items():
+        shot = actions[index].shots[0]
+        _, unheld = renderer.shot(Shot(shot.state, shot.crop_x, held=False))
+        assert mask.sum() >= MIN_VISIBLE_FRACTION * (unheld == actions[index].acts_on.thing.label).sum() > 0
+        assert interaction_args(mask)["mask"]

@@ -9,6 +9,11 @@ resizes every frame; 800 is its default, 300 is the ALFRED frame's own size), ``
 through the box head, 1000 by default), ``batch_size``. Thread counts are the caller's: this module never calls
 ``torch.set_num_threads`` (the CLI does, from its flag); ``describe()`` records the count in effect. The backbone
 runs in channels_last memory format (about 1.5x faster convolutions on CPU, equal results to float rounding).
+
+``amp`` (CUDA only, off by default so features match float32 runs to rounding) runs the backbone + FPN, most of
+the FLOPs, under float16 autocast and hands float32 maps on. The RPN, ROI heads and fc6 pooling stay float32:
+torchvision's BoxCoder decodes in the deltas' dtype, and float16 coordinates are only 0.5-1 px exact at 800-1333 px
+(bfloat16: 4-8 px), so autocasting them would move boxes.
 """
 
 from __future__ import annotations
@@ -52,8 +57,13 @@ class DetectorConfig:
     device: str = "cpu"
     seed: int = 0  # used by random_init only
     backbone: str = "resnet50"  # one of BACKBONES; must match the weights
+    amp: bool = False  # float16 autocast of the backbone + FPN; CUDA devices only
 
     def __post_init__(self):
+        if not isinstance(self.amp, bool):
+            raise ValueError(f"detector amp must be true or false, got {self.amp!r}")
+        if self.amp and not self.device.startswith("cuda"):
+            raise ValueError(f"detector amp needs a cuda device (float16 autocast), got device {self.device!r}")
         if self.backbone not in BACKBONES:
             raise ValueError(f"detector backbone must be one of {BACKBONES}, got {self.backbone!r}")
         positive = ("min_size", "max_size", "max_regions", "rpn_post_nms_top_n", "batch_size")
@@ -181,13 +191,17 @@ class RegionDetector:
             "batch_size": self.config.batch_size,
             "device": str(self.device),
             "memory_format": "channels_last",
+            "amp": "float16 backbone+FPN" if self.config.amp else "off",
             "torch_threads": torch.get_num_threads(),
         }
 
     def _backbone(self, frames: Sequence[np.ndarray]):
         tensors = [torch.from_numpy(f).to(self.device).permute(2, 0, 1).float().div_(255.0) for f in frames]
         image_list, _ = self.model.transform(tensors)
-        return image_list, self.model.backbone(image_list.tensors.contiguous(memory_format=torch.channels_last))
+        batch = image_list.tensors.contiguous(memory_format=torch.channels_last)
+        with torch.autocast("cuda", dtype=torch.float16, enabled=self.config.amp):
+            features = self.model.backbone(batch)
+        return image_list, {name: maps.float() for name, maps in features.items()}
 
     def _pool(self, features, boxes: list[torch.Tensor], image_sizes) -> tuple[torch.Tensor, ...]:
         """ReLU(fc6) of each box (resized-image coordinates), from FPN maps already computed."""

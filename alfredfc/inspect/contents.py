@@ -52,3 +52,21 @@ def load_contents(out: Path) -> Contents:
 def load_region_array(out: Path, name: str) -> np.ndarray:
     """One ``regions/<name>.npy``, memory-mapped, never unpickled."""
     return np.load(region_path(Path(out), name), mmap_mode="r", allow_pickle=False)
+
+
+def samples_frame(out: Path):
+    """Every sample of every split as a pandas DataFrame, with its image pair's fields joined in.
+
+    One row per sample: the sample line's fields plus ``scene``, ``alfred_split``, ``object_type``,
+    ``receptacle_type``, ``mask_method`` and ``pair_index`` of the pair its regions come from: the table to slice
+    and group when looking at what a build made (``frame.groupby(["split", "negative_kind"]).size()``).
+    """
+    import pandas as pd
+
+    contents = load_contents(out)
+    pair_fields = ["episode", "pair_index", "scene", "alfred_split", "object_type", "receptacle_type", "mask_method"]
+    pairs = pd.DataFrame([{name: pair[name] for name in pair_fields} for pair in contents.pairs], columns=pair_fields)
+    samples = pd.DataFrame(contents.all_samples())
+    if samples.empty:
+        return samples
+    return samples.merge(pairs, on="episode", how="left", validate="many_to_one")

@@ -13,8 +13,10 @@ import numpy as np
 
 from alfredfc.synth import language
 from alfredfc.synth.catalog import RECEPTACLE_BY_TYPE
-from alfredfc.synth.layout import CANVAS_W, FRAME, VIEW_X, EpisodePlan, Placed
+from alfredfc.synth.layout import CANVAS_W, FRAME, VIEW_X, EpisodePlan, Placed, plan_episode
 from alfredfc.synth.render import paint_room, paint_things
+
+MIN_VISIBLE_FRACTION = 0.25  # of its unheld-view pixels an acted-on object keeps visible; less redraws the episode
 
 NAV_ACTIONS = (  # (api action, discrete action, frames owned)
     ("MoveAhead", "MoveAhead_25", 2),
@@ -116,6 +118,36 @@ class FrameRenderer:
             things = furniture + [p.thing for p in objects]
         paint_things(image, labels, things)
         return image, labels
+
+
+def draw_episode(rng: np.random.Generator, scene_num: int
+                 ) -> tuple[EpisodePlan, list[LowAction], FrameRenderer, dict[int, np.ndarray]]:
+    """Plan, actions, renderer and interaction masks of one episode, redrawn with the same rng (so still
+    deterministic, and unchanged where the first draw passes) while the held target hides an acted-on object."""
+    while True:
+        plan = plan_episode(rng, scene_num)
+        actions = low_actions(rng, plan)
+        renderer = FrameRenderer(plan)
+        masks = interaction_masks(actions, renderer)
+        if masks is not None:
+            return plan, actions, renderer, masks
+
+
+def interaction_masks(actions: list[LowAction], renderer: FrameRenderer) -> dict[int, np.ndarray] | None:
+    """Per interaction action index, its object's pixels in the action's first frame; None when the object is
+    invisible there or the held target covers more than 1 - MIN_VISIBLE_FRACTION of it (a mask must locate it)."""
+    masks = {}
+    for index, action in enumerate(actions):
+        if action.acts_on is None:
+            continue
+        label = action.acts_on.thing.label
+        _, labels = renderer.shot(action.shots[0])
+        _, unheld = renderer.shot(replace(action.shots[0], held=False))
+        mask = labels == label
+        if not mask.any() or mask.sum() < MIN_VISIBLE_FRACTION * (unheld == label).sum():
+            return None
+        masks[index] = mask
+    return masks
 
 
 def encode_rle(mask: np.ndarray) -> list[list[int]]:

@@ -17,8 +17,8 @@ import numpy as np
 from alfredfc.alfred.records import Box
 from alfredfc.alfred.rle import mask_box
 from alfredfc.synth import catalog
-from alfredfc.synth.episode import FrameRenderer, Shot, low_actions, traj_data
-from alfredfc.synth.layout import Fact, plan_episode
+from alfredfc.synth.episode import FrameRenderer, Shot, draw_episode, traj_data
+from alfredfc.synth.layout import Fact
 
 DEFAULT_SPLITS = {"train": 0.7, "valid_seen": 0.15, "valid_unseen": 0.15}
 TRAILING_COPIES = 10  # unlisted copies of the final frame in the full download
@@ -121,24 +121,16 @@ def _trial_ids(count: int, rng: np.random.Generator) -> list[str]:
 
 def _write_episode(out: Path, split: str, scene: int, trial: str, rng: np.random.Generator,
                    replay_masks: bool) -> SynthEpisode:
-    plan = plan_episode(rng, scene)
-    actions = low_actions(rng, plan)
-    renderer = FrameRenderer(plan)
-    masks = {}
-    for index, action in enumerate(actions):
-        if action.acts_on is not None:
-            _, labels = renderer.shot(action.shots[0])
-            masks[index] = labels == action.acts_on.thing.label
+    plan, actions, renderer, masks = draw_episode(rng, scene)
     data = traj_data(rng, plan, actions, masks, trial)
     task_dir = f"pick_and_place_simple-{plan.target.type_name}-None-{plan.put.main.type_name}-{scene}"
     episode_dir = out / "full_2.1.0" / split / task_dir / trial
     shots = [shot for action in actions for shot in action.shots]
     shots += [shots[-1]] * TRAILING_COPIES
-    _write_frames(episode_dir / "raw_images", shots, renderer, ".jpg")
+    colours = _instance_colours(plan, rng) if replay_masks else None
+    _write_frames(episode_dir, shots, renderer, colours)
     _write_json(episode_dir / "traj_data.json", data)
     if replay_masks:
-        colours = _instance_colours(plan, rng)
-        _write_frames(episode_dir / "instance_masks", shots, renderer, ".png", colours)
         augmented = json.loads(json.dumps(data))
         augmented["scene"]["color_to_object_type"] = {
             str(colours[p.thing.label]): {"objectID": p.object_id, "objectType": p.type_name}
@@ -181,27 +173,35 @@ def _instance_colours(plan, rng: np.random.Generator) -> dict[int, tuple[int, in
     return colours
 
 
-def _write_frames(directory: Path, shots: list[Shot], renderer: FrameRenderer, suffix: str,
-                  colours: dict[int, tuple[int, int, int]] | None = None) -> None:
-    """One file per listed frame (plus the trailing copies); each distinct shot is encoded once."""
-    directory.mkdir(parents=True, exist_ok=True)
-    encoded: dict[Shot, bytes] = {}
+def _write_frames(episode_dir: Path, shots: list[Shot], renderer: FrameRenderer,
+                  colours: dict[int, tuple[int, int, int]] | None) -> None:
+    """raw_images (and, given colours, instance_masks): one file per listed frame plus the trailing copies; each
+    distinct shot is rendered once and encoded once per folder."""
+    folders = [episode_dir / "raw_images"] + ([episode_dir / "instance_masks"] if colours is not None else [])
+    for folder in folders:
+        folder.mkdir(parents=True, exist_ok=True)
+    palette = None
+    if colours is not None:
+        palette = np.zeros((max(colours) + 1, 3), np.uint8)
+        for label, colour in colours.items():
+            palette[label] = colour
+    encoded: dict[Shot, list[bytes]] = {}
     for index, shot in enumerate(shots):
         if shot not in encoded:
             image, labels = renderer.shot(shot)
-            if colours is None:
-                ok, data = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
-                                        [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-            else:  # ALFRED writes the RGB instance frame with cv2 unswapped: cv2.imread gives back (r, g, b)
-                palette = np.zeros((max(colours) + 1, 3), np.uint8)
-                for label, colour in colours.items():
-                    palette[label] = colour
-                big = np.repeat(np.repeat(labels, INSTANCE_SCALE, axis=0), INSTANCE_SCALE, axis=1)
-                ok, data = cv2.imencode(".png", palette[big], [cv2.IMWRITE_PNG_COMPRESSION, 1])
+            ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
+                                   [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+            files = [jpg]
+            if palette is not None:  # ALFRED writes the RGB instance frame with cv2 unswapped: imread gives (r, g, b)
+                big = cv2.resize(palette[labels], None, fx=INSTANCE_SCALE, fy=INSTANCE_SCALE,
+                                 interpolation=cv2.INTER_NEAREST)
+                png_ok, png = cv2.imencode(".png", big, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                ok, files = ok and png_ok, files + [png]
             if not ok:
-                raise RuntimeError(f"{directory}: cv2 could not encode frame {index}")
-            encoded[shot] = data.tobytes()
-        (directory / f"{index:09d}{suffix}").write_bytes(encoded[shot])
+                raise RuntimeError(f"{episode_dir}: cv2 could not encode frame {index}")
+            encoded[shot] = [data.tobytes() for data in files]
+        for folder, data, suffix in zip(folders, encoded[shot], (".jpg", ".png")):
+            (folder / f"{index:09d}{suffix}").write_bytes(data)
 
 
 def _write_json(path: Path, data: dict) -> None:
