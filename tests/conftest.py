@@ -15,9 +15,16 @@ SYNTH_EPISODES = 20
 SYNTH_SEED = 7
 
 
-@pytest.fixture(scope="session", autouse=True)
+def pytest_configure(config):
+    torch.set_num_threads(2)  # before any session fixture builds a dataset
+
+
+@pytest.fixture(autouse=True)
 def _two_threads():
-    """CI and developer machines have 2 cores; more threads only oversubscribe them."""
+    """Every test starts with 2 torch threads (the machines have 2 cores) and leaves them so: CPU float results
+    depend on the thread count, and in-process builds are compared byte for byte with subprocess builds."""
+    torch.set_num_threads(2)
+    yield
     torch.set_num_threads(2)
 
 

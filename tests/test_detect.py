@@ -37,14 +37,6 @@ def render_frame(seed: int, size: int = 300) -> np.ndarray:
     return frame
 
 
-@pytest.fixture(scope="module", autouse=True)
-def two_threads():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(2)
-    yield
-    torch.set_num_threads(previous)
-
-
 @pytest.fixture(scope="module")
 def detector():
     return load_detector(CONFIG)

@@ -12,7 +12,6 @@ from alfredfc.model import ModelConfig, Regions, SampleBatch, Text, build_model,
 from alfredfc.model.layers import max_pool_pairs, max_pool_width
 from alfredfc.model.models import switching_head
 
-torch.set_num_threads(1)
 TINY = dict(vocab_size=50, max_tokens=12, hidden=32, heads=4, context_regions=5, region_dim=16)
 
 

@@ -14,7 +14,6 @@ from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary
 from alfredfc.rank import Frame, rank_scene
 from test_data import write_tiny_dataset
 
-torch.set_num_threads(1)
 TINY = dict(max_tokens=12, hidden=32, heads=4, context_regions=3, region_dim=16, dropout=0.0)
 
 

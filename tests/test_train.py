@@ -10,7 +10,6 @@ import torch
 from alfredfc.cli import main
 from test_data import write_tiny_dataset
 
-torch.set_num_threads(1)
 TINY_FLAGS = ["--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4", "--context-regions", "4",
               "--lr", "2e-3", "--max-tokens", "16"]  # a tiny model learns the label prior fast at this lr
 
