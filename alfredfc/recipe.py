@@ -10,7 +10,9 @@ the keys this file names, under the same rule.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
@@ -88,3 +90,12 @@ def parse_set_options(options: list[str]) -> dict[str, object]:
         key, text = option.split("=", 1)
         overrides[key.strip()] = parse_value(text.strip())
     return overrides
+
+
+def section_values(section: Mapping, config_class, name: str) -> dict:
+    """A recipe table as keyword arguments of the dataclass ``config_class``; a key it has no field for is an error."""
+    known = {field.name for field in dataclasses.fields(config_class)}
+    unknown = sorted(set(section) - known)
+    if unknown:
+        raise RecipeError(f"[{name}]: unknown key(s) {unknown}; known: {sorted(known)}")
+    return dict(section)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from alfredfc.build.label import POSITIVE, region_labels
+from alfredfc.recipe import section_values
 
 NEGATIVE_KINDS = ("region", "instruction", "both")
 
@@ -109,11 +110,7 @@ class SampleConfig:
     @classmethod
     def from_recipe(cls, section: Mapping) -> SampleConfig:
         """From the recipe's ``[samples]`` table; absent keys keep their defaults, unknown keys are an error."""
-        known = {"positive_iou", "negative_iou", "negative_kinds", "max_positives_per_instruction", "balance_ratio"}
-        unknown = sorted(set(section) - known)
-        if unknown:
-            raise ValueError(f"[samples]: unknown key(s) {unknown}; known: {sorted(known)}")
-        values = dict(section)
+        values = section_values(section, cls, "samples")
         if "negative_kinds" in values:
             values["negative_kinds"] = {str(k): float(v) for k, v in values["negative_kinds"].items()}
         return cls(**values)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from alfredfc.build.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
+from alfredfc.recipe import section_values
 
 SPLITS = ("train", "val", "test")
 GROUP_BY = ("episode", "scene")
@@ -42,11 +43,7 @@ class SplitConfig:
     @classmethod
     def from_recipe(cls, section: Mapping) -> SplitConfig:
         """From the recipe's ``[split]`` table; absent keys keep their defaults, unknown keys are an error."""
-        known = {"sizes", "group_by", "train_sources", "test_sources"}
-        unknown = sorted(set(section) - known)
-        if unknown:
-            raise ValueError(f"[split]: unknown key(s) {unknown}; known: {sorted(known)}")
-        values = dict(section)
+        values = section_values(section, cls, "split")
         if "sizes" in values:
             values["sizes"] = {str(k): int(v) for k, v in values["sizes"].items()}
         for key in ("train_sources", "test_sources"):
