@@ -8,7 +8,6 @@ Names may repeat (COCO's ``N/A`` placeholders do); empty lines are not allowed.
 
 from __future__ import annotations
 
-import hashlib
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -16,6 +15,8 @@ from pathlib import Path
 
 import torch
 from torchvision.models.detection import FasterRCNN_ResNet50_FPN_Weights
+
+from alfredfc.build.write import sha256_file
 
 BACKGROUND = "__background__"
 CLASS_SCORE_KEY = "roi_heads.box_predictor.cls_score.weight"  # [num_classes, 1024] in every FasterRCNN state dict
@@ -73,14 +74,6 @@ def coco_class_names() -> tuple[str, ...]:
     return tuple(COCO_WEIGHTS.meta["categories"])
 
 
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def resolve_weights(weights: Path | None, classes: Path | None, random_init: bool) -> DetectorWeights:
     """Pick the weights source: an explicit file, else the hub-cached COCO file, else random init if asked."""
     if random_init:
@@ -98,12 +91,12 @@ def resolve_weights(weights: Path | None, classes: Path | None, random_init: boo
                 f"{classes}: class-names file for {weights} not found; put it there or pass --detector-classes FILE"
             )
         names = load_class_names(classes)
-        return DetectorWeights(_read_state_dict(weights, len(names)), names, "file", weights, file_sha256(weights), 1e-5)
+        return DetectorWeights(_read_state_dict(weights, len(names)), names, "file", weights, sha256_file(weights), 1e-5)
     hub_file = coco_hub_path()
     if hub_file.is_file():
         names = coco_class_names()
         return DetectorWeights(
-            _read_state_dict(hub_file, len(names)), names, "torch-hub-coco-v1", hub_file, file_sha256(hub_file), 0.0
+            _read_state_dict(hub_file, len(names)), names, "torch-hub-coco-v1", hub_file, sha256_file(hub_file), 0.0
         )
     raise DetectorWeightsError(
         f"no detector weights: put torchvision's COCO Faster R-CNN file ({COCO_WEIGHTS.url}) at {hub_file}, "

@@ -25,7 +25,8 @@ from tqdm import tqdm
 
 from alfredfc.alfred.types import ALFRED_TYPES
 from alfredfc.build.detect import detector_model
-from alfredfc.build.detector_weights import BACKGROUND, DetectorWeightsError, file_sha256, save_class_names
+from alfredfc.build.detector_weights import BACKGROUND, DetectorWeightsError, save_class_names
+from alfredfc.build.write import sha256_file
 from alfredfc.build.write import write_json_atomic
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 
@@ -75,7 +76,7 @@ def train_detector(request: TrainRequest) -> TrainSummary:
     names = class_names()
     stamp = {"recipe": recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
              "start_weights": str(request.weights) if request.weights else None,
-             "start_weights_sha256": file_sha256(request.weights) if request.weights else None,
+             "start_weights_sha256": sha256_file(request.weights) if request.weights else None,
              "freeze_batch_norm": request.weights is not None}
     _prepare_out(out, stamp, request.force)
     frames = detection_frames(usable_scans(request.alfred_root, data["alfred_splits"], data["task_types"]),
