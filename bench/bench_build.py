@@ -2,9 +2,10 @@
 
 Each size runs in a fresh process (so its peak RSS is its own) on a synthetic root without replay masks (the
 estimated-mask path, as for a download without replays), with the real Faster R-CNN region source, random-init
-weights (timing does not depend on the weights) at the recipe's input size.
+weights (timing does not depend on the weights) at the recipe's input size, on the recipe's ResNet-50 FPN or, with
+``--backbone``, the same Faster R-CNN on a smaller ResNet (the detect stage dominates; this keeps a 2-core run short).
 
-    python bench/bench_build.py --episodes 50 100 200 --min-size 300
+    python bench/bench_build.py --episodes 50 100 200 --min-size 300 [--backbone resnet18]
 """
 
 from __future__ import annotations
@@ -26,10 +27,12 @@ from alfredfc.recipe import apply_overrides, load_recipe
 from alfredfc.synth import generate_root
 
 work, episodes, min_size, threads = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+backbone = sys.argv[5]
 torch.set_num_threads(threads)
 generate_root(work / "alfred", episodes=episodes, seed=11)
 recipe = apply_overrides(load_recipe(DEFAULT_RECIPE), {
     "detector.random_init": True, "detector.min_size": min_size, "detector.max_size": max(min_size, 500),
+    "detector.backbone": backbone,
 })
 started = time.perf_counter()
 summary = build(BuildRequest(work / "alfred", work / "out", recipe, progress=False))
@@ -44,13 +47,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, nargs="+", default=[50, 100, 200])
     parser.add_argument("--min-size", type=int, default=300, help="detector input size")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--backbone", default="resnet50", help="detector backbone: resnet50 (the recipe's), resnet34, "
+                        "resnet18")
     args = parser.parse_args(argv)
 
+    print(f"detector {args.backbone} FPN, random-init, min_size {args.min_size}, {args.threads} threads")
     results = []
     for episodes in args.episodes:
         with tempfile.TemporaryDirectory() as work:
             line = subprocess.run([sys.executable, "-c", CHILD, work, str(episodes), str(args.min_size),
-                                   str(args.threads)], check=True, capture_output=True, text=True).stdout
+                                   str(args.threads), args.backbone], check=True, capture_output=True, text=True).stdout
         result = json.loads(line.strip().splitlines()[-1])
         results.append(result)
         total = result["seconds"]

@@ -10,6 +10,16 @@ The naive loop runs at ``--naive-min-size`` / ``--naive-proposals`` (torchvision
 equal the stage's, the outputs must agree and the script says whether they do. Frames are rendered 300x300 RGB
 (ALFRED's frame size). Without ``--weights`` the detector is random-init (seeded): fine for timing, the
 detections mean nothing. Example: python bench/bench_detect.py --frames 8 --min-size 300 --proposals 300
+
+Agreement is checked as region sets, not by list position: float rounding differs between the two memory
+layouts and batch sizes, so regions whose scores tie within 1e-4 may swap places, win NMS in turn or fall either
+side of the top-K cut. A naive region's counterpart is the stage region of its class whose score is within 1e-5
+(the same detection, up to rounding); the region is decisive when no other score of either run lies within 1e-4
+of its own, nor a full list's cut. The stage must return every decisive region, its counterpart at IoU >= 0.99, with
+boxes within 0.05 px and features within 1e-4 of their scale. The seeded random-init scores are spread enough
+(0.2-0.6 on these frames) for most regions to be decisive; the count is printed. Ties the outputs cannot show
+(proposals at the RPN's top-n cut, NMS chains through a tied box) can still swap a decisive region; the script
+lists any it did not find.
 """
 
 from __future__ import annotations
@@ -75,17 +85,60 @@ def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:
             model([to_tensor(frame) for frame in frames[start:start + batch_size]])
 
 
-def agreement(stage: list[FrameRegions], naive: list[FrameRegions]) -> str:
-    """Same regions up to float rounding: box coordinates within 0.05 px, features within 1e-4 of their scale."""
-    if any(len(a.scores) != len(b.scores) for a, b in zip(stage, naive)):
-        return "no (region counts differ)"
-    classes = all(np.array_equal(a.classes, b.classes) for a, b in zip(stage, naive))
-    box = max(np.abs(a.boxes - b.boxes).max(initial=0.0) for a, b in zip(stage, naive))
+SCORE_TIE = 1e-4
+SAME_SCORE = 1e-5  # one detection's score in the two runs differs by float rounding only
+
+
+def match_regions(stage: FrameRegions, naive: FrameRegions) -> dict[int, int]:
+    """Naive index -> stage index, one to one, same class and IoU >= 0.99, greedy in naive score order."""
+    if not len(stage.scores) or not len(naive.scores):
+        return {}
+    iou = box_iou(torch.from_numpy(naive.boxes), torch.from_numpy(stage.boxes)).numpy()
+    iou[naive.classes[:, None] != stage.classes[None, :]] = 0.0
+    matches: dict[int, int] = {}
+    for i in np.argsort(-naive.scores, kind="stable"):
+        free = [j for j in np.argsort(-iou[i], kind="stable") if iou[i, j] >= 0.99 and j not in matches.values()]
+        if free:
+            matches[int(i)] = int(free[0])
+    return matches
+
+
+def is_decisive(i: int, j: int | None, stage: FrameRegions, naive: FrameRegions, max_regions: int) -> bool:
+    """No other score of either run within SCORE_TIE of naive region i's, nor a full list's cut."""
+    score = naive.scores[i]
+    others = np.concatenate([np.delete(naive.scores, i), stage.scores if j is None else np.delete(stage.scores, j)])
+    near_cut = any(len(r.scores) == max_regions and score - r.scores.min() <= SCORE_TIE for r in (stage, naive))
+    return not near_cut and not (np.abs(others - score) <= SCORE_TIE).any()
+
+
+def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions: int) -> str:
+    """Every decisive naive region found by the stage, boxes within 0.05 px, features within 1e-4 of their scale."""
+    decisive = found = matched = 0
+    box = feature = 0.0
+    missing: list[str] = []
     scale = max(np.abs(b.features).max(initial=0.0) for b in naive)
-    feature = max(np.abs(a.features - b.features).max(initial=0.0) for a, b in zip(stage, naive)) / max(scale, 1e-12)
-    same = classes and box < 0.05 and feature < 1e-4
-    return (f"{'yes' if same else 'no'} (classes equal: {classes}, max box diff {box:.1e} px, "
-            f"max feature diff {feature:.1e} of the feature scale {scale:.1f})")
+    for a, b in zip(stage, naive):
+        matched += len(match_regions(a, b))
+        for i in range(len(b.scores)):
+            gap = np.where(a.classes == b.classes[i], np.abs(a.scores - b.scores[i]), np.inf)
+            j = int(np.argmin(gap)) if len(gap) and gap.min() <= SAME_SCORE else None  # the same detection
+            if not is_decisive(i, j, a, b, max_regions):
+                continue
+            decisive += 1
+            iou = 0.0 if j is None else float(box_iou(torch.from_numpy(b.boxes[i:i + 1]),
+                                                      torch.from_numpy(a.boxes[j:j + 1]))[0, 0])
+            if iou < 0.99:
+                missing.append(f"score {b.scores[i]:.4f}, " + ("no stage region of that class and score" if j is None
+                                                                else f"the stage's box at IoU {iou:.3f}"))
+                continue
+            found += 1
+            box = max(box, float(np.abs(a.boxes[j] - b.boxes[i]).max()))
+            feature = max(feature, float(np.abs(a.features[j] - b.features[i]).max()) / max(scale, 1e-12))
+    total = sum(len(b.scores) for b in naive)
+    same = decisive > 0 and found == decisive and box < 0.05 and feature < 1e-4
+    return (f"{'yes' if same else 'no'} ({found}/{decisive} decisive naive regions found by the stage; on them max "
+            f"box diff {box:.1e} px, max feature diff {feature:.1e} of the feature scale {scale:.1f}; "
+            f"all regions matched {matched}/{total})" + "".join(f"\n  not found: {m}" for m in missing[:5]))
 
 
 def matched_fraction(stage: list[FrameRegions], naive: list[FrameRegions]) -> float:
@@ -159,7 +212,7 @@ def main() -> None:
     print(f"stage / naive speed: {fps['stage'] / fps['naive']:.2f}x")
     print(f"stage overhead over bare forward: {100 * (best['stage'] / best['bare'] - 1):+.1f}%")
     if same_settings:
-        print(f"outputs agree with naive: {agreement(stage, naive)}")
+        print(f"outputs agree with naive: {agreement(stage, naive, args.max_regions)}")
     else:
         print(f"settings differ, outputs not expected to agree; naive detections matched by the stage "
               f"(same class, IoU >= 0.5): {matched_fraction(stage, naive):.1%}")

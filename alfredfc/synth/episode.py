@@ -89,10 +89,12 @@ def _navigation(rng, high_idx: int, states: list[str], held: bool) -> list[LowAc
 
 
 class FrameRenderer:
-    """Renders the shots of one episode: RGB uint8 [300, 300, 3] and int32 labels, each canvas state once."""
+    """Renders the shots of one episode: RGB uint8 [300, 300, 3] and int32 labels, each canvas state once over
+    one painting of the room (wall and floor do not change between states)."""
 
     def __init__(self, plan: EpisodePlan):
         self.plan = plan
+        self._room = paint_room(plan.room, FRAME, CANVAS_W)
         self._canvas = lru_cache(maxsize=None)(self._render_canvas)
 
     def shot(self, shot: Shot) -> tuple[np.ndarray, np.ndarray]:
@@ -106,7 +108,7 @@ class FrameRenderer:
 
     def _render_canvas(self, state: str) -> tuple[np.ndarray, np.ndarray]:
         plan = self.plan
-        image, labels = paint_room(plan.room, FRAME, CANVAS_W)
+        image, labels = (layer.copy() for layer in self._room)
         if state.startswith("pick"):
             objects = plan.pick.objects + ((plan.target,) if state == "pick_before" else ())
             things = [p.thing for p in plan.pick.furniture + objects]

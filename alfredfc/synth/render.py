@@ -182,7 +182,8 @@ def paint_room(room: Room, height: int, width: int) -> tuple[np.ndarray, np.ndar
     floor_shade = 0.8 + 0.25 * (rows - room.horizon) / (height - room.horizon)
     planks = 1.0 + 0.05 * np.sin(cols * rng.uniform(0.05, 0.2) + rows * 0.02)
     floor = np.asarray(room.floor_rgb, np.float32) * floor_shade * planks
-    image = np.where(rows < room.horizon, wall, floor).astype(np.float32)
+    image = floor.astype(np.float32)
+    image[: room.horizon] = wall[: room.horizon]
     image += rng.normal(0.0, 3.0, size=(height, width, 1)).astype(np.float32)
     labels = np.where(np.arange(height)[:, None] < room.horizon, WALL, FLOOR).astype(np.int32)
     labels = np.broadcast_to(labels, (height, width)).copy()

@@ -24,6 +24,8 @@ DEFAULT_SPLITS = {"train": 0.7, "valid_seen": 0.15, "valid_unseen": 0.15}
 TRAILING_COPIES = 10  # unlisted copies of the final frame in the full download
 JPEG_QUALITY = 90
 INSTANCE_SCALE = 2  # instance masks are 600x600, nearest-neighbour twice the 300x300 frame
+# Flat label colours compress well unfiltered; libpng's adaptive row filters cost 5x the time for 30% fewer bytes.
+PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 
 
 @dataclass(frozen=True)
@@ -195,7 +197,7 @@ def _write_frames(episode_dir: Path, shots: list[Shot], renderer: FrameRenderer,
             if palette is not None:  # ALFRED writes the RGB instance frame with cv2 unswapped: imread gives (r, g, b)
                 big = cv2.resize(palette[labels], None, fx=INSTANCE_SCALE, fy=INSTANCE_SCALE,
                                  interpolation=cv2.INTER_NEAREST)
-                png_ok, png = cv2.imencode(".png", big, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                png_ok, png = cv2.imencode(".png", big, PNG_OPTIONS)
                 ok, files = ok and png_ok, files + [png]
             if not ok:
                 raise RuntimeError(f"{episode_dir}: cv2 could not encode frame {index}")
