@@ -4,12 +4,10 @@ the right reason, and gives the other episodes byte for byte what a build of the
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes

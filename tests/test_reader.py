@@ -208,7 +208,7 @@ def test_walk_reports_every_episode_with_a_reason(tmp_path):
     scans = list(walk_episodes(tmp_path, splits=ALL_SPLITS, check_frames=False))
     statuses = {s.episode_id: s.status for s in scans}
     assert statuses == {
-        f"tests_seen/trial_T7": "no_plan",
+        "tests_seen/trial_T7": "no_plan",
         f"train/{good}/trial_T1": "ok",
         f"train/{good}/trial_T2": "bad_json",
         f"train/{good}/trial_T3": "missing_json",

@@ -48,7 +48,7 @@ from alfredfc.build.mask import load_mask_inputs, mask_placed_object
 from alfredfc.build.samples import PairCandidates, SampleConfig
 from alfredfc.build.split import SplitConfig, make_splits
 from alfredfc.build.write import (
-    file_checksums, read_jsonl, sha256_file, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
+    file_checksums, read_jsonl, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
 
 FORMAT_VERSION = 1
