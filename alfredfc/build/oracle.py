@@ -77,13 +77,17 @@ def visible_objects(replay: ReplayFiles, hidden: np.ndarray | None, min_area: in
     return boxes, classes
 
 
-def oracle_boxes(episode_dir: Path, pair: PickPlacePair, placed_object_mask: np.ndarray, class_names: Sequence[str],
-                 min_area: int) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """Oracle regions of the target frame and of the masked destination frame (the placed object excluded)."""
-    target = replay_files(episode_dir, pair.target_image_index)
-    destination = replay_files(episode_dir, pair.destination_image_index)
-    if target is None or destination is None:
+def oracle_boxes(pair: PickPlacePair, destination: ReplayFiles | None, placed_object_mask: np.ndarray,
+                 class_names: Sequence[str], min_area: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """Oracle regions of the target frame and of the masked destination frame (the placed object excluded).
+
+    ``destination`` is the replay data the masking already read; only the target frame's mask is read here.
+    """
+    episode_dir = pair.episode.episode_dir
+    target_mask = episode_dir / INSTANCE_MASKS / f"{pair.target_image_index:09d}.png"
+    if destination is None or not target_mask.exists():
         raise EpisodeError("missing_replay", f"{episode_dir}: the oracle region source needs "
                                              f"{INSTANCE_MASKS}/ and {AUGMENTED_TRAJ} (replayed episodes)")
+    target = ReplayFiles(read_instance_mask(target_mask), destination.color_to_object_id)
     return (visible_objects(target, None, min_area, class_names),
             visible_objects(destination, placed_object_mask, min_area, class_names))

@@ -363,7 +363,9 @@ def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) ->
     masked = mask_placed_object(inputs, fill=recipe["mask"]["fill"])
     oracle_boxes = None
     if recipe["regions"]["source"] == "oracle":
-        oracle_boxes = oracle.oracle_boxes(pair.episode.episode_dir, pair, masked.object_mask, class_names,
+        replay = (oracle.ReplayFiles(inputs.instance_mask, inputs.color_to_object_id)
+                  if inputs.instance_mask is not None else None)
+        oracle_boxes = oracle.oracle_boxes(pair, replay, masked.object_mask, class_names,
                                            int(recipe["regions"]["oracle_min_area"]))
     return ExtractedPair(scan, inputs.pickup_first, masked.image, masked.method, oracle_boxes)
 
