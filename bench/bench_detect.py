@@ -3,7 +3,8 @@
 naive:  the same torchvision model and weights in the default memory format, one image at a time under
         torch.no_grad(), ``model([image])`` for the detections, then a second transform + backbone pass to
         pool the detected boxes through fc6 (the obvious way to get features).
-bare:   ``model(batch)`` under inference mode with the stage's settings (detections only, no features).
+bare:   the same plain model, ``model(batch)`` under inference mode with the stage's settings (detections only,
+        no features, BatchNorm not folded, default memory format).
 stage:  ``RegionDetector.detect`` (one backbone pass, batched, features pooled from the same FPN maps).
 
 The naive loop runs at ``--naive-min-size`` / ``--naive-proposals`` (torchvision's defaults 800 / 1000); when these
@@ -73,10 +74,8 @@ def naive_loop(model, frames: list[np.ndarray]) -> list[FrameRegions]:
 
 
 def plain_torchvision_model(config: DetectorConfig):
-    """The same torchvision model and weights, in the default memory format, as a user would run it."""
-    model = load_detector(config).model
-    model.backbone.to(memory_format=torch.contiguous_format)
-    return model
+    """The same torchvision model and weights as a user would run it (``RegionDetector.model`` is left as loaded)."""
+    return load_detector(config).model
 
 
 def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:

@@ -8,7 +8,10 @@ Speed is set by the config, on purpose and recorded by ``describe()``: ``min_siz
 resizes every frame; 800 is its default, 300 is the ALFRED frame's own size), ``rpn_post_nms_top_n`` (proposals
 through the box head, 1000 by default), ``batch_size``. Thread counts are the caller's: this module never calls
 ``torch.set_num_threads`` (the CLI does, from its flag); ``describe()`` records the count in effect. The backbone
-runs in channels_last memory format (about 1.5x faster convolutions on CPU, equal results to float rounding).
+runs as an inference copy: each eval-mode BatchNorm folded into the convolution before it (one pass over the
+activations fewer per layer) and in channels_last memory format (oneDNN's fast convolution layout); its results
+equal the loaded model's to float rounding. ``RegionDetector.model`` stays the torchvision model as loaded, so its
+state dict is the weights file's.
 
 ``amp`` (CUDA only, off by default so features match float32 runs to rounding) runs the backbone + FPN, most of
 the FLOPs, under float16 autocast and hands float32 maps on. The RPN, ROI heads and fc6 pooling stay float32:
@@ -18,6 +21,8 @@ torchvision's BoxCoder decodes in the deltas' dtype, and float16 coordinates are
 
 from __future__ import annotations
 
+import copy
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -26,10 +31,12 @@ import numpy as np
 import torch
 import torchvision
 from torch.nn import functional as F
+from torch.nn.utils.fusion import fuse_conv_bn_weights
 from torchvision.models.detection import fasterrcnn_resnet50_fpn
 from torchvision.models.detection.backbone_utils import resnet_fpn_backbone
 from torchvision.models.detection.faster_rcnn import FasterRCNN
 from torchvision.models.detection.transform import resize_boxes
+from torchvision.ops.misc import FrozenBatchNorm2d
 
 from alfredfc.build.detector_weights import DetectorWeights, DetectorWeightsError, resolve_weights
 
@@ -126,6 +133,7 @@ class RegionDetector:
         self.device = device
         self.class_names = weights.class_names
         self._weights = weights
+        self._backbone_net = inference_backbone(model.backbone)
 
     def detect(self, images: Sequence[np.ndarray]) -> list[FrameRegions]:
         """Detected regions of each RGB uint8 HxWx3 frame, batched by ``config.batch_size``."""
@@ -162,7 +170,7 @@ class RegionDetector:
                 frame_boxes = [torch.from_numpy(b).to(self.device) for b in boxes[start:stop]]
                 resized = [resize_boxes(b, list(f.shape[:2]), list(size))
                            for b, f, size in zip(frame_boxes, batch, image_list.image_sizes)]
-                pooled = self._pool(features, resized, image_list.image_sizes)
+                pooled = self._fc6(features, resized, image_list.image_sizes)
             for frame, b, c, feats in zip(batch, boxes[start:stop], classes[start:stop], pooled):
                 results.append(_frame_regions(frame, b, np.ones(len(b), np.float32), c, feats.cpu().numpy()))
             start = stop
@@ -191,6 +199,7 @@ class RegionDetector:
             "batch_size": self.config.batch_size,
             "device": str(self.device),
             "memory_format": "channels_last",
+            "batch_norm": "folded into the convolutions",
             "amp": "float16 backbone+FPN" if self.config.amp else "off",
             "torch_threads": torch.get_num_threads(),
         }
@@ -200,35 +209,56 @@ class RegionDetector:
         image_list, _ = self.model.transform(tensors)
         batch = image_list.tensors.contiguous(memory_format=torch.channels_last)
         with torch.autocast("cuda", dtype=torch.float16, enabled=self.config.amp):
-            features = self.model.backbone(batch)
+            features = self._backbone_net(batch)
         return image_list, {name: maps.float() for name, maps in features.items()}
 
-    def _pool(self, features, boxes: list[torch.Tensor], image_sizes) -> tuple[torch.Tensor, ...]:
+    def _fc6(self, features, boxes: list[torch.Tensor], image_sizes) -> tuple[torch.Tensor, ...]:
         """ReLU(fc6) of each box (resized-image coordinates), from FPN maps already computed."""
-        heads = self.model.roi_heads
-        pooled = heads.box_roi_pool(features, boxes, image_sizes)
-        vectors = F.relu(heads.box_head.fc6(pooled.flatten(start_dim=1)))
+        pooled = self._roi_pool(features, boxes, image_sizes)
+        vectors = F.relu(self.model.roi_heads.box_head.fc6(pooled.flatten(start_dim=1)))
         return vectors.split([len(b) for b in boxes])
 
+    def _roi_pool(self, features, boxes: list[torch.Tensor], image_sizes) -> torch.Tensor:
+        """``box_roi_pool`` with the images shared out over the torch threads, on CPU.
+
+        torchvision's CPU roi_align runs on one thread whatever the thread count; each image's RoIs are pooled
+        independently, so pooling image groups on parallel threads gives the same tensor, in less time.
+        """
+        pool = self.model.roi_heads.box_roi_pool
+        workers = min(len(boxes), torch.get_num_threads())
+        if self.device.type != "cpu" or workers < 2:
+            return pool(features, boxes, image_sizes)
+        bounds = np.linspace(0, len(boxes), workers + 1).round().astype(int)
+
+        def pool_images(start: int, stop: int) -> torch.Tensor:
+            with torch.inference_mode():
+                maps = {name: tensor[start:stop] for name, tensor in features.items()}
+                return pool(maps, boxes[start:stop], image_sizes[start:stop])
+
+        with ThreadPoolExecutor(workers) as executor:
+            return torch.cat(list(executor.map(pool_images, bounds[:-1], bounds[1:])))
+
     def _detect_batch(self, frames: Sequence[np.ndarray]) -> list[FrameRegions]:
+        """torchvision's eval forward (RPN, then the ROI heads' steps) with the pooling above, then fc6 pooling."""
+        heads = self.model.roi_heads
         with torch.inference_mode():
             image_list, features = self._backbone(frames)
             proposals, _ = self.model.rpn(image_list, features)
             features = _contiguous(features)
-            detections, _ = self.model.roi_heads(features, proposals, image_list.image_sizes)
-            resized = [d["boxes"] for d in detections]
-            pooled = self._pool(features, resized, image_list.image_sizes)
-            frame_boxes = [resize_boxes(b, list(size), list(f.shape[:2]))
-                           for b, size, f in zip(resized, image_list.image_sizes, frames)]
+            sizes = image_list.image_sizes
+            logits, deltas = heads.box_predictor(heads.box_head(self._roi_pool(features, proposals, sizes)))
+            resized, scores, labels = heads.postprocess_detections(logits, deltas, proposals, sizes)
+            vectors = self._fc6(features, resized, sizes)
+            frame_boxes = [resize_boxes(b, list(size), list(f.shape[:2])) for b, size, f in zip(resized, sizes, frames)]
         results = []
-        for frame, boxes, detection, feats in zip(frames, frame_boxes, detections, pooled):
-            scores = detection["scores"].cpu().numpy()
-            order = np.argsort(-scores, kind="stable")[: self.config.max_regions]
+        for frame, boxes, frame_scores, frame_labels, feats in zip(frames, frame_boxes, scores, labels, vectors):
+            frame_scores = frame_scores.cpu().numpy()
+            order = np.argsort(-frame_scores, kind="stable")[: self.config.max_regions]
             results.append(_frame_regions(
                 frame,
                 boxes.cpu().numpy()[order],
-                scores[order],
-                detection["labels"].cpu().numpy()[order],
+                frame_scores[order],
+                frame_labels.cpu().numpy()[order],
                 feats.cpu().numpy()[order],
             ))
         return results
@@ -278,8 +308,35 @@ def load_detector(config: DetectorConfig) -> RegionDetector:
         if isinstance(module, torch.nn.BatchNorm2d):
             module.eps = weights.batch_norm_eps
     model.eval().to(device)
-    model.backbone.to(memory_format=torch.channels_last)  # oneDNN's fast convolution layout; same results
     return RegionDetector(model, config, weights, device)
+
+
+def inference_backbone(backbone: torch.nn.Module) -> torch.nn.Module:
+    """A copy of an eval-mode backbone with every BatchNorm folded into its convolution, in channels_last.
+
+    ResNet names each pair ``convN``/``bnN`` in one block and ``downsample = Sequential(conv, bn)``; those are the
+    pairs folded. The copy costs the backbone's memory once more and saves a pass over every activation map.
+    """
+    folded = copy.deepcopy(backbone).eval()
+    norms = (torch.nn.BatchNorm2d, FrozenBatchNorm2d)
+    for module in list(folded.modules()):
+        children = dict(module.named_children())
+        pairs = [(name, "bn" + name[4:]) for name in children if name.startswith("conv")]
+        if isinstance(module, torch.nn.Sequential) and len(children) == 2:
+            pairs.append(("0", "1"))
+        for conv_name, norm_name in pairs:
+            conv, norm = children.get(conv_name), children.get(norm_name)
+            if isinstance(conv, torch.nn.Conv2d) and isinstance(norm, norms):
+                setattr(module, conv_name, _fold(conv, norm))
+                setattr(module, norm_name, torch.nn.Identity())
+    return folded.to(memory_format=torch.channels_last)
+
+
+def _fold(conv: torch.nn.Conv2d, norm: torch.nn.Module) -> torch.nn.Conv2d:
+    fused = copy.deepcopy(conv)
+    fused.weight, fused.bias = fuse_conv_bn_weights(conv.weight, conv.bias, norm.running_mean, norm.running_var,
+                                                    norm.eps, norm.weight, norm.bias)
+    return fused
 
 
 def _check_frames(images: Sequence[np.ndarray]) -> list[np.ndarray]:
