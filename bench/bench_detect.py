@@ -172,6 +172,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="timings are the best of this many rounds")
     parser.add_argument("--weights", type=Path, default=None)
     parser.add_argument("--classes", type=Path, default=None)
+    parser.add_argument("--backbone", default="resnet50", help="must match --weights (resnet50 | resnet34 | resnet18)")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
 
@@ -179,7 +180,7 @@ def main() -> None:
     config = DetectorConfig(
         weights=args.weights, classes=args.classes, random_init=args.weights is None, min_size=args.min_size,
         max_size=args.max_size, max_regions=args.max_regions, rpn_post_nms_top_n=args.proposals,
-        batch_size=args.batch_size, device=args.device,
+        batch_size=args.batch_size, device=args.device, backbone=args.backbone,
     )
     detector = load_detector(config)
     naive_config = dataclasses.replace(

@@ -1,5 +1,6 @@
-"""`alfredfc detector train`: the class file, loss going down on a synthetic root, resumption, the build reading
-the trained weights. The model is shrunk (96 px input, few proposals) so each step takes about a second."""
+"""`alfredfc detector train`: the class file, loss going down, resumption, and a build on the trained weights that
+finds both ground-truth boxes. The model is shrunk (96-160 px input, few proposals) so a step takes under a second;
+the build test's detector is overfit in 80 steps (about a minute) on the three replayed frames of one episode."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from alfredfc.detector import train as train_module
 from alfredfc.detector.train import TrainRequest, class_names, train_detector
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe import apply_overrides, load_recipe
+from alfredfc.synth import generate_root
 from conftest import build_args
 
 TINY = {"model.min_size": 96, "model.max_size": 96, "train.box_batch_size_per_image": 32,
@@ -26,15 +28,29 @@ def tiny_recipe(**overrides) -> dict:
     return apply_overrides(load_recipe(RECIPES_DIR / "detector-demo.toml"), {**TINY, **overrides})
 
 
+# The trained fixture: its frame 0 and the pair's two frames, 160 px (the target stays 28x23 px), 80 steps.
+OVERFIT = {"model.min_size": 160, "model.max_size": 160, "train.warmup_iterations": 10, "train.iterations": 80}
+
+
 def set_flags(**overrides) -> list[str]:
     return [flag for key, value in {**TINY, **overrides}.items() for flag in ("--set", f"{key}={value}")]
 
 
 @pytest.fixture(scope="module")
-def trained(synth_root, tmp_path_factory):
+def one_episode_root(tmp_path_factory):
+    """One train episode, seed 2: a WateringCan (53x44 px at 300) taken to a Desk."""
+    root = tmp_path_factory.mktemp("one-episode") / "alfred"
+    episode = generate_root(root, episodes=1, seed=2, replay_masks=True, splits={"train": 1.0}).episodes[0]
+    x1, y1, x2, y2 = episode.target_box
+    assert min(x2 - x1, y2 - y1) >= 40  # large enough to find at 160 px
+    return root
+
+
+@pytest.fixture(scope="module")
+def trained(one_episode_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("detector") / "run"
-    assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(out),
-                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 5})]) == 0
+    assert main(["detector", "train", "--alfred-root", str(one_episode_root), "--out", str(out),
+                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**OVERFIT)]) == 0
     return out
 
 
@@ -48,8 +64,8 @@ def test_class_file_round_trips(tmp_path):
 
 def test_training_lowers_the_loss_and_writes_the_run(trained):
     log = [json.loads(line) for line in (trained / "log.jsonl").read_text().splitlines()]
-    assert [entry["step"] for entry in log] == list(range(1, 6))
-    assert sum(e["loss"] for e in log[-2:]) / 2 < log[0]["loss"]
+    assert [entry["step"] for entry in log] == list(range(1, 81))
+    assert sum(e["loss"] for e in log[-10:]) < 0.5 * sum(e["loss"] for e in log[:10])
     assert load_class_names(trained / "detector.classes.txt") == class_names()
     state = torch.load(trained / "detector.pth", weights_only=True)
     assert state["roi_heads.box_predictor.cls_score.weight"].shape == (len(class_names()), 1024)
@@ -57,15 +73,16 @@ def test_training_lowers_the_loss_and_writes_the_run(trained):
     assert not (trained / "checkpoint.pt").exists()
 
 
-def test_rerun_of_a_finished_run_trains_nothing(trained, synth_root, capsys):
-    assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(trained),
-                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 5})]) == 0
+def test_rerun_of_a_finished_run_trains_nothing(trained, one_episode_root, capsys):
+    assert main(["detector", "train", "--alfred-root", str(one_episode_root), "--out", str(trained),
+                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**OVERFIT)]) == 0
     assert "already trained" in capsys.readouterr().out
 
 
-def test_another_recipe_in_the_same_folder_is_refused(trained, synth_root, capsys):
-    assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(trained),
-                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"), *set_flags(**{"train.iterations": 6})]) == 1
+def test_another_recipe_in_the_same_folder_is_refused(trained, one_episode_root, capsys):
+    assert main(["detector", "train", "--alfred-root", str(one_episode_root), "--out", str(trained),
+                 "--recipe", str(RECIPES_DIR / "detector-demo.toml"),
+                 *set_flags(**{**OVERFIT, "train.iterations": 81})]) == 1
     assert "--force" in capsys.readouterr().err
 
 
@@ -95,21 +112,24 @@ def test_an_interrupted_run_resumes_where_its_checkpoint_left_off(synth_root, tm
     assert b == pytest.approx(a, rel=1e-4)
 
 
-def test_start_weights_of_another_backbone_are_refused(trained, synth_root, tmp_path, capsys):
-    assert main(["detector", "train", "--alfred-root", str(synth_root), "--out", str(tmp_path / "r50"),
+def test_start_weights_of_another_backbone_are_refused(trained, one_episode_root, tmp_path, capsys):
+    assert main(["detector", "train", "--alfred-root", str(one_episode_root), "--out", str(tmp_path / "r50"),
                  "--weights", str(trained / "detector.pth"), "--backbone", "resnet34",
                  *set_flags(**{"train.iterations": 1})]) == 1
     assert "does not fit" in capsys.readouterr().err
 
 
-def test_build_reads_the_trained_weights_and_reports_recall(trained, synth_root, tmp_path, capsys):
+def test_a_build_on_the_trained_weights_has_target_and_destination_positives(trained, one_episode_root, tmp_path,
+                                                                           capsys):
     out = tmp_path / "built"
-    assert main(build_args(synth_root, out, "--detector", "fasterrcnn_resnet50_fpn", "--detector-weights",
+    assert main(build_args(one_episode_root, out, "--detector", "fasterrcnn_resnet50_fpn", "--detector-weights",
                            str(trained / "detector.pth"), "--set", "detector.random_init=false",
-                           "--set", 'detector.backbone="resnet18"', "--set", "detector.min_size=96",
-                           "--set", "detector.max_size=96", "--limit", "4")) == 0
-    assert "ground truth found at IoU >= positive threshold" in capsys.readouterr().out
+                           "--set", 'detector.backbone="resnet18"', "--set", "detector.min_size=160",
+                           "--set", "detector.max_size=160", "--set", "detector.score_threshold=0.01")) == 0
+    assert "ground truth found at IoU >= positive threshold: target 100.0%, destination 100.0%" in capsys.readouterr().out
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["detector"]["backbone"] == "resnet18"
     assert manifest["detector"]["weights_source"] == "file" and manifest["detector"]["num_classes"] == 114
-    assert set(manifest["recall_at_positive_iou"]) == {"target", "destination"}
+    assert manifest["recall_at_positive_iou"] == {"target": 1.0, "destination": 1.0}
+    samples = [json.loads(line) for path in (out / "samples").glob("*.jsonl") for line in path.read_text().splitlines()]
+    assert any(s["y_targ"] == 1 and s["y_dest"] == 1 for s in samples)  # a positive: both regions at IoU >= 0.7
