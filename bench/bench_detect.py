@@ -110,8 +110,11 @@ def is_decisive(i: int, j: int | None, stage: FrameRegions, naive: FrameRegions,
     return not near_cut and not (np.abs(others - score) <= SCORE_TIE).any()
 
 
-def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions: int) -> str:
-    """Every decisive naive region found by the stage, boxes within 0.05 px, features within 1e-4 of their scale."""
+def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions: int) -> tuple[str, str]:
+    """Every decisive naive region found by the stage, boxes within 0.05 px, features within 1e-4 of their scale.
+
+    Returns the verdict ("yes"/"no" and the decisive regions found) and the details.
+    """
     decisive = found = matched = 0
     box = feature = 0.0
     missing: list[str] = []
@@ -135,9 +138,10 @@ def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions:
             feature = max(feature, float(np.abs(a.features[j] - b.features[i]).max()) / max(scale, 1e-12))
     total = sum(len(b.scores) for b in naive)
     same = decisive > 0 and found == decisive and box < 0.05 and feature < 1e-4
-    return (f"{'yes' if same else 'no'} ({found}/{decisive} decisive naive regions found by the stage; on them max "
-            f"box diff {box:.1e} px, max feature diff {feature:.1e} of the feature scale {scale:.1f}; "
-            f"all regions matched {matched}/{total})" + "".join(f"\n  not found: {m}" for m in missing[:5]))
+    verdict = f"{'yes' if same else 'no'}, {found}/{decisive} decisive naive regions found by the stage"
+    details = (f"on them max box diff {box:.1e} px, max feature diff {feature:.1e} of the feature scale {scale:.1f}; "
+               f"all regions matched {matched}/{total}" + "".join(f"\n  not found: {m}" for m in missing[:5]))
+    return verdict, details
 
 
 def matched_fraction(stage: list[FrameRegions], naive: list[FrameRegions]) -> float:
@@ -212,10 +216,14 @@ def main() -> None:
     print(f"stage / naive speed: {fps['stage'] / fps['naive']:.2f}x")
     print(f"stage overhead over bare forward: {100 * (best['stage'] / best['bare'] - 1):+.1f}%")
     if same_settings:
-        print(f"outputs agree with naive: {agreement(stage, naive, args.max_regions)}")
+        verdict, details = agreement(stage, naive, args.max_regions)
+        print(f"outputs agree with naive: {verdict}; {details}")
+        outputs = f"outputs agree: {verdict}"
     else:
-        print(f"settings differ, outputs not expected to agree; naive detections matched by the stage "
-              f"(same class, IoU >= 0.5): {matched_fraction(stage, naive):.1%}")
+        outputs = f"naive detections matched by the stage (same class, IoU >= 0.5) {matched_fraction(stage, naive):.1%}"
+        print(f"settings differ, outputs not expected to agree; {outputs}")
+    print(f"summary: stage {fps['stage']:.2f} frames/s, naive {fps['naive']:.2f}, "
+          f"{fps['stage'] / fps['naive']:.2f}x; {outputs}")
 
 
 if __name__ == "__main__":

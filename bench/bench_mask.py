@@ -59,11 +59,14 @@ def main() -> None:
         if root is None:
             root = Path(scratch) / "alfred"
             generate_root(root, args.episodes, args.seed, replay_masks=True)
+        means = {}
         for with_pickup in (True, False):
             ious, not_found = mask_ious(root, with_pickup)
             label = "with pickup frames" if with_pickup else "put block only"
+            means[label] = np.mean(ious)
             print(f"{label:20s} episodes={len(ious)} mean_iou={np.mean(ious):.3f} median_iou={np.median(ious):.3f} "
                   f"min_iou={np.min(ious):.3f} not_found={len(not_found)}")
+    print("summary: estimated-mask mean IoU " + ", ".join(f"{label} {iou:.3f}" for label, iou in means.items()))
 
 
 if __name__ == "__main__":

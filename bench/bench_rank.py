@@ -36,7 +36,8 @@ def main() -> None:
         ranking = rank_scene(model, tokenizer, instruction, *frames, device)
         seconds[kind] = time.perf_counter() - start
         print(f"{kind}: {ranking.rows_scored} rows, {seconds[kind]:.3f} s per scene")
-    print(f"tdu / shefu = {seconds['tdu'] / seconds['shefu']:.1f} (M*N/(M+N) = {args.m * args.n / (args.m + args.n):.1f})")
+    print(f"summary: M={args.m} N={args.n}: shefu {seconds['shefu']:.3f} s, tdu {seconds['tdu']:.3f} s per scene, "
+          f"tdu / shefu = {seconds['tdu'] / seconds['shefu']:.1f} (M*N/(M+N) = {args.m * args.n / (args.m + args.n):.1f})")
 
 
 if __name__ == "__main__":

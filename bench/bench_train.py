@@ -25,6 +25,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
+    figures = []
     for kind in ("shefu", "tdu"):
         torch.manual_seed(0)
         config = ModelConfig(kind=kind)
@@ -45,6 +46,8 @@ def main() -> None:
             compute_outputs(model, big)
         ms = 1000 * (time.perf_counter() - start) / 64
         print(f"{kind}: {steps_per_second:.2f} training steps/s at batch 8; {ms:.2f} ms inference per sample")
+        figures.append(f"{kind} {steps_per_second:.2f} steps/s, {ms:.2f} ms/sample")
+    print(f"summary: {'; '.join(figures)} ({device}, {torch.get_num_threads()} threads)")
 
 
 if __name__ == "__main__":
