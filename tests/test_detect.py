@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 
@@ -11,7 +12,7 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from alfredfc.build.detect import DetectorConfig, FrameRegions, box_geometry, load_detector
+from alfredfc.build.detect import DetectorConfig, FrameRegions, box_geometry, inference_backbone, load_detector
 from alfredfc.build.detector_weights import (
     DetectorWeightsError,
     coco_class_names,
@@ -93,6 +94,28 @@ def test_features_equal_independent_pooling_of_the_returned_boxes(detector, fram
         pooled = model.roi_heads.box_roi_pool(features, [boxes], image_list.image_sizes)
         expected = F.relu(model.roi_heads.box_head.fc6(pooled.flatten(1))).numpy()
     np.testing.assert_allclose(regions[0].features, expected, rtol=1e-3, atol=1e-4)
+
+
+def test_the_inference_backbone_folds_every_batch_norm_and_computes_the_same_maps(detector):
+    """Folding checked with BatchNorm statistics far from the identity that random init leaves them at."""
+    backbone = copy.deepcopy(detector.model.backbone)
+    norms = [m for m in backbone.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    assert len(norms) == 53  # ResNet-50: the stem, 3 per bottleneck (16 of them), 4 downsample branches
+    generator = torch.Generator().manual_seed(0)
+    for norm in norms:
+        size = norm.num_features
+        norm.running_mean.copy_(torch.randn(size, generator=generator) * 0.1)
+        norm.running_var.copy_(torch.rand(size, generator=generator) + 0.5)
+        norm.weight.data.copy_(torch.rand(size, generator=generator) + 0.5)
+        norm.bias.data.copy_(torch.randn(size, generator=generator) * 0.1)
+    folded = inference_backbone(backbone)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    assert len([m for m in backbone.modules() if isinstance(m, torch.nn.BatchNorm2d)]) == 53  # the original is kept
+    image = torch.rand(1, 3, 96, 96, generator=generator)
+    with torch.inference_mode():
+        expected, actual = backbone(image), folded(image.contiguous(memory_format=torch.channels_last))
+    for name, maps in expected.items():
+        torch.testing.assert_close(actual[name], maps, rtol=1e-4, atol=1e-4 * float(maps.abs().max()))
 
 
 def test_batched_equals_one_by_one_and_seeding_is_deterministic(detector, frames, regions):
