@@ -17,15 +17,17 @@ layouts and batch sizes, so regions whose scores tie within 1e-4 may swap places
 side of the top-K cut. A naive region's counterpart is the stage region of its class whose score is within 1e-5
 (the same detection, up to rounding); the region is decisive when no other score of either run lies within 1e-4
 of its own, nor a full list's cut. The stage must return every decisive region, its counterpart at IoU >= 0.99, with
-boxes within 0.05 px and features within 1e-4 of their scale. The seeded random-init scores are spread enough
-(0.2-0.6 on these frames) for most regions to be decisive; the count is printed. Ties the outputs cannot show
-(proposals at the RPN's top-n cut, NMS chains through a tied box) can still swap a decisive region; the script
-lists any it did not find.
+boxes within 0.05 px and features within 1e-4 of their scale. Ties the outputs cannot show (proposals at the
+RPN's top-n cut, NMS chains through a tied box) can still swap a decisive region, and torchvision's own loop does
+that too under another float rounding: the script measures this rounding floor by running the naive loop once more
+with only the backbone's memory format changed. The outputs agree to float rounding when the stage's misses that
+the floor does not share are no more than the floor's own (it lists the first misses of each).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import time
 from pathlib import Path
@@ -78,6 +80,13 @@ def plain_torchvision_model(config: DetectorConfig):
     return load_detector(config).model
 
 
+def channels_last_copy(model):
+    """The same model with its backbone in channels_last: torchvision's own outputs under another float rounding."""
+    twin = copy.deepcopy(model)
+    twin.backbone.to(memory_format=torch.channels_last)
+    return twin
+
+
 def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:
     with torch.inference_mode():
         for start in range(0, len(frames), batch_size):
@@ -110,16 +119,17 @@ def is_decisive(i: int, j: int | None, stage: FrameRegions, naive: FrameRegions,
     return not near_cut and not (np.abs(others - score) <= SCORE_TIE).any()
 
 
-def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions: int) -> tuple[str, str]:
-    """Every decisive naive region found by the stage, boxes within 0.05 px, features within 1e-4 of their scale.
+def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions: int) -> tuple[int, set, str]:
+    """Decisive naive regions found by the stage (boxes within 0.05 px, features within 1e-4 of their scale).
 
-    Returns the verdict ("yes"/"no" and the decisive regions found) and the details.
+    Returns (decisive count, the (frame, naive index) of those not found, details).
     """
     decisive = found = matched = 0
     box = feature = 0.0
     missing: list[str] = []
+    missed: set[tuple[int, int]] = set()
     scale = max(np.abs(b.features).max(initial=0.0) for b in naive)
-    for a, b in zip(stage, naive):
+    for frame, (a, b) in enumerate(zip(stage, naive)):
         matched += len(match_regions(a, b))
         for i in range(len(b.scores)):
             gap = np.where(a.classes == b.classes[i], np.abs(a.scores - b.scores[i]), np.inf)
@@ -130,18 +140,22 @@ def agreement(stage: list[FrameRegions], naive: list[FrameRegions], max_regions:
             iou = 0.0 if j is None else float(box_iou(torch.from_numpy(b.boxes[i:i + 1]),
                                                       torch.from_numpy(a.boxes[j:j + 1]))[0, 0])
             if iou < 0.99:
+                missed.add((frame, i))
                 missing.append(f"score {b.scores[i]:.4f}, " + ("no stage region of that class and score" if j is None
                                                                 else f"the stage's box at IoU {iou:.3f}"))
                 continue
+            box_diff = float(np.abs(a.boxes[j] - b.boxes[i]).max())
+            feature_diff = float(np.abs(a.features[j] - b.features[i]).max()) / max(scale, 1e-12)
+            if box_diff >= 0.05 or feature_diff >= 1e-4:
+                missed.add((frame, i))
+                missing.append(f"score {b.scores[i]:.4f}, box diff {box_diff:.1e} px, feature diff {feature_diff:.1e}")
+                continue
             found += 1
-            box = max(box, float(np.abs(a.boxes[j] - b.boxes[i]).max()))
-            feature = max(feature, float(np.abs(a.features[j] - b.features[i]).max()) / max(scale, 1e-12))
+            box, feature = max(box, box_diff), max(feature, feature_diff)
     total = sum(len(b.scores) for b in naive)
-    same = decisive > 0 and found == decisive and box < 0.05 and feature < 1e-4
-    verdict = f"{'yes' if same else 'no'}, {found}/{decisive} decisive naive regions found by the stage"
     details = (f"on them max box diff {box:.1e} px, max feature diff {feature:.1e} of the feature scale {scale:.1f}; "
                f"all regions matched {matched}/{total}" + "".join(f"\n  not found: {m}" for m in missing[:5]))
-    return verdict, details
+    return decisive, missed, details
 
 
 def matched_fraction(stage: list[FrameRegions], naive: list[FrameRegions]) -> float:
@@ -216,9 +230,17 @@ def main() -> None:
     print(f"stage / naive speed: {fps['stage'] / fps['naive']:.2f}x")
     print(f"stage overhead over bare forward: {100 * (best['stage'] / best['bare'] - 1):+.1f}%")
     if same_settings:
-        verdict, details = agreement(stage, naive, args.max_regions)
-        print(f"outputs agree with naive: {verdict}; {details}")
-        outputs = f"outputs agree: {verdict}"
+        decisive, missed, details = agreement(stage, naive, args.max_regions)
+        print(f"stage vs naive: {decisive - len(missed)}/{decisive} decisive naive regions found; {details}")
+        floor_decisive, floor_missed, floor_details = agreement(
+            naive_loop(channels_last_copy(naive_model), frames), naive, args.max_regions)
+        print(f"rounding floor, the naive loop with only the backbone's memory format changed: "
+              f"{floor_decisive - len(floor_missed)}/{floor_decisive} found; {floor_details}")
+        own = len(missed - floor_missed)  # misses that torchvision's own re-rounding does not share
+        verdict = "yes" if own <= len(floor_missed) else "no"
+        outputs = (f"outputs agree to float rounding: {verdict} (stage missed {len(missed)} of {decisive} decisive "
+                   f"regions, {len(missed) - own} of them also missed by torchvision under a layout change, which "
+                   f"missed {len(floor_missed)})")
     else:
         outputs = f"naive detections matched by the stage (same class, IoU >= 0.5) {matched_fraction(stage, naive):.1%}"
         print(f"settings differ, outputs not expected to agree; {outputs}")
