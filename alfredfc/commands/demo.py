@@ -14,8 +14,9 @@ from alfredfc.commands.build import add_recipe_arguments, run_build
 from alfredfc.paths import RECIPES_DIR
 
 DETECTOR_SEED_OFFSET = 1000  # the detector's root never shares a seed (or an episode) with the demo's root
-# The build's inference settings for the demo detector: on an unseen root these raised the recall at IoU >= 0.7
-# from 0% / 29% (target / destination, torchvision's 0.05 and 1000 proposals) to 2% / 44% (README).
+# The build's inference settings for the demo detector: on the unseen demo root (48 pairs) they found the
+# destination at IoU >= 0.7 in 81.2% of the pairs against 72.9% at torchvision's 0.05 and 1000 proposals (targets
+# 14.6% both ways).
 TRAINED_DETECTOR_BUILD = ("detector.score_threshold=0.01", "detector.rpn_post_nms_top_n=300")
 
 
@@ -57,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _trained_detector_settings(args: argparse.Namespace) -> list[str]:
     """Train (or find cached) the demo detector and return the build's --set options that use it."""
+    from alfredfc.detector.evaluate import trained_detector_config
     from alfredfc.detector.train import TrainRequest, train_detector
     from alfredfc.recipe import load_recipe
     from alfredfc.synth import generate_root
@@ -70,8 +72,8 @@ def _trained_detector_settings(args: argparse.Namespace) -> list[str]:
     summary = train_detector(TrainRequest(root, args.out / "detector", recipe))
     print(f"demo detector: {summary.weights} ({summary.steps} steps, loss {summary.first_loss:.3f} -> "
           f"{summary.last_loss:.3f})")
-    model = recipe["model"]
+    stored = trained_detector_config(summary.weights, summary.classes).to_recipe()  # backbone and sizes too
     return ["regions.source=fasterrcnn_resnet50_fpn", "detector.random_init=false",
-            f"detector.weights={json.dumps(str(summary.weights))}",
-            f"detector.classes={json.dumps(str(summary.classes))}", f"detector.backbone={json.dumps(model['backbone'])}",
-            f"detector.min_size={model['min_size']}", f"detector.max_size={model['max_size']}", *TRAINED_DETECTOR_BUILD]
+            *(f"detector.{key}={json.dumps(stored[key])}" for key in ("weights", "classes", "backbone", "min_size",
+                                                                        "max_size")),
+            *TRAINED_DETECTOR_BUILD]
