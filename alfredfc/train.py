@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import statistics
 import sys
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_output
 from alfredfc.model.tokenizer import encode, load_tokenizer, prepare_vocabulary, sha256_of
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe import apply_overrides, load_recipe, parse_value
+from alfredfc.torchrun import Ranks, torchrun_ranks
 
 DEFAULT_TRAIN_RECIPE = RECIPES_DIR / "shefu.toml"
 # CLI flag -> recipe key it overrides
@@ -44,14 +44,6 @@ FLAG_KEYS = {
     "steps": "train.steps", "eval_every": "train.eval_every", "batch_size": "train.batch_size", "lr": "train.lr",
     "vocab": "tokenizer.vocab", "vocab_size": "tokenizer.vocab_size",
 }
-
-
-@dataclass(frozen=True)
-class Ranks:
-    """This process's place in a torchrun job; Ranks(0, 1) is a plain one-process run."""
-
-    rank: int = 0
-    world: int = 1
 
 
 @dataclass(frozen=True)
@@ -320,11 +312,11 @@ def mean_over_ranks(value: float, ranks: Ranks) -> float:
 
 def init_torchrun(device_name: str) -> tuple[Ranks, torch.device]:
     """Join the torchrun job when RANK/WORLD_SIZE are set (cuda:LOCAL_RANK on cuda), else a one-process run."""
-    if "RANK" not in os.environ or "WORLD_SIZE" not in os.environ:
+    ranks = torchrun_ranks()
+    if ranks is None:
         return Ranks(), torch.device(device_name)
-    ranks = Ranks(int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"]))
     if device_name == "cuda":
-        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+        device = torch.device("cuda", ranks.local_rank)
         torch.cuda.set_device(device)
         dist.init_process_group("cpu:gloo,cuda:nccl")
     else:
@@ -405,6 +397,8 @@ def run(args: argparse.Namespace) -> int:
         runs = [train_seed(TrainConfig(str(args.data), args.model, seed, args.shuffle_labels, recipe),
                            run_dir / f"seed-{seed}", device, ranks)
                 for seed in range(args.seed, args.seed + args.seeds)]
+        if ranks.world > 1:
+            dist.barrier()  # rank 0 tests and writes last: a rank leaving gloo early aborts its process
     finally:
         if ranks.world > 1:
             dist.destroy_process_group()

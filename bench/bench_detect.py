@@ -7,10 +7,10 @@ bare:   the same plain model, ``model(batch)`` under inference mode with the sta
         no features, BatchNorm not folded, default memory format).
 stage:  ``RegionDetector.detect`` (one backbone pass, batched, features pooled from the same FPN maps).
 
-The naive loop runs at ``--naive-min-size`` / ``--naive-proposals`` (torchvision's defaults 800 / 1000); when these
-equal the stage's, the outputs must agree and the script says whether they do. Frames are rendered 300x300 RGB
-(ALFRED's frame size). Without ``--weights`` the detector is random-init (seeded): fine for timing, the
-detections mean nothing. Example: python bench/bench_detect.py --frames 8 --min-size 300 --proposals 300
+The naive loop runs at ``--naive-min-size`` / ``--naive-proposals`` (torchvision's defaults 800 / 1000), in
+float32; when these equal the stage's and ``--amp`` is off, the outputs must agree and the script says whether they
+do. Frames are rendered 300x300 RGB (ALFRED's frame size). Without ``--weights`` the detector is random-init
+(seeded): fine for timing, the detections mean nothing. Example: python bench/bench_detect.py --frames 8 --min-size 300 --proposals 300
 
 Agreement is checked as region sets, not by list position: float rounding differs between the two memory
 layouts and batch sizes, so regions whose scores tie within 1e-4 may swap places, win NMS in turn or fall either
@@ -192,18 +192,20 @@ def main() -> None:
     parser.add_argument("--classes", type=Path, default=None)
     parser.add_argument("--backbone", default="resnet50", help="must match --weights (resnet50 | resnet34 | resnet18)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--amp", action="store_true",
+                        help="the stage's backbone + FPN under autocast (bfloat16 on cpu); the naive loop stays float32")
     args = parser.parse_args()
 
     torch.set_num_threads(args.threads)
     config = DetectorConfig(
         weights=args.weights, classes=args.classes, random_init=args.weights is None, min_size=args.min_size,
         max_size=args.max_size, max_regions=args.max_regions, rpn_post_nms_top_n=args.proposals,
-        batch_size=args.batch_size, device=args.device, backbone=args.backbone,
+        batch_size=args.batch_size, device=args.device, backbone=args.backbone, amp=args.amp,
     )
     detector = load_detector(config)
     naive_config = dataclasses.replace(
         config, min_size=args.naive_min_size, max_size=max(args.max_size, args.naive_min_size),
-        rpn_post_nms_top_n=args.naive_proposals, batch_size=1,
+        rpn_post_nms_top_n=args.naive_proposals, batch_size=1, amp=False,
     )
     same_settings = naive_config == dataclasses.replace(config, batch_size=1)
     naive_model = plain_torchvision_model(naive_config)
@@ -223,7 +225,8 @@ def main() -> None:
     fps = {name: args.frames / seconds for name, seconds in best.items()}
     print(f"device {args.device}, torch threads {torch.get_num_threads()}, {args.frames} frames 300x300, "
           f"weights {detector.describe()['weights_source']}")
-    print(f"stage: min_size {args.min_size}, proposals {args.proposals}, batch {args.batch_size}; "
+    print(f"stage: min_size {args.min_size}, proposals {args.proposals}, batch {args.batch_size}, "
+          f"amp {detector.describe()['amp']}; "
           f"naive: min_size {args.naive_min_size}, proposals {args.naive_proposals}, batch 1")
     for name in ("naive", "bare", "stage"):
         print(f"{name:6s} {fps[name]:7.2f} frames/s  ({best[name]:.2f} s)")

@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from alfredfc.cli import main
-from alfredfc.train import Ranks, rank_slice
+from alfredfc.torchrun import Ranks
+from alfredfc.train import rank_slice
 from test_data import write_tiny_dataset
 
 # a tiny model; dropout 0 so that the only difference between the runs is the order of float sums

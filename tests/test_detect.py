@@ -209,11 +209,12 @@ def test_config_recipe_round_trip_and_strict_keys():
         dataclasses.replace(config, max_regions=0)
 
 
-def test_amp_key_round_trips_and_is_refused_off_cuda():
+def test_amp_key_round_trips_and_is_refused_where_autocast_has_no_dtype():
     recipe = dataclasses.replace(CONFIG, random_init=False, device="cuda", amp=True).to_recipe()
     assert recipe["amp"] is True and DetectorConfig.from_recipe(recipe).amp is True
-    with pytest.raises(ValueError, match="amp needs a cuda device.*'cpu'"):
-        DetectorConfig.from_recipe({**recipe, "device": "cpu"})
+    assert DetectorConfig.from_recipe({**recipe, "device": "cpu"}).amp is True
+    with pytest.raises(ValueError, match="amp runs on \\['cpu', 'cuda'\\] devices, got device 'meta'"):
+        DetectorConfig.from_recipe({**recipe, "device": "meta"})
     with pytest.raises(ValueError, match="amp must be true or false"):
         dataclasses.replace(CONFIG, amp="yes")
     with pytest.raises(ValueError, match="missing keys \\['amp'\\]"):
@@ -221,18 +222,27 @@ def test_amp_key_round_trips_and_is_refused_off_cuda():
     assert load_detector(CONFIG).describe()["amp"] == "off"
 
 
+def _assert_amp_features_close(exact, mixed, frames):
+    """Same boxes through the same float32 heads; bfloat16/float16 maps move features by their rounding only."""
+    truth = [np.array([[20.0, 30.0, 120.0, 160.0]], np.float32)] * len(frames)
+    classes = [np.array([1])] * len(frames)
+    for x, y in zip(exact.regions_for_boxes(frames, truth, classes), mixed.regions_for_boxes(frames, truth, classes)):
+        assert y.features.dtype == np.float32 and np.array_equal(x.boxes, y.boxes)
+        scale = np.abs(x.features).max()
+        assert 0 < np.abs(x.features - y.features).max() <= 0.05 * scale
+    assert all(r.features.dtype == np.float32 for r in mixed.detect(frames))
+
+
+def test_amp_on_cpu_runs_the_backbone_in_bfloat16_and_keeps_float32_features():
+    frames = [render_frame(seed) for seed in range(2)]
+    mixed = load_detector(dataclasses.replace(CONFIG, amp=True))
+    assert mixed.describe()["amp"] == "bfloat16 backbone+FPN"
+    _assert_amp_features_close(load_detector(CONFIG), mixed, frames)
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="float16 autocast of the backbone needs CUDA")
 def test_amp_on_cuda_gives_float32_features_close_to_float32_run():
     frames = [render_frame(seed) for seed in range(4)]
-    exact = load_detector(dataclasses.replace(CONFIG, device="cuda"))
     mixed = load_detector(dataclasses.replace(CONFIG, device="cuda", amp=True))
     assert mixed.describe()["amp"] == "float16 backbone+FPN"
-    truth = [np.array([[20.0, 30.0, 120.0, 160.0]], np.float32)] * len(frames)
-    classes = [np.array([1])] * len(frames)
-    a = exact.regions_for_boxes(frames, truth, classes)
-    b = mixed.regions_for_boxes(frames, truth, classes)
-    for x, y in zip(a, b):
-        assert y.features.dtype == np.float32 and np.array_equal(x.boxes, y.boxes)
-        scale = np.abs(x.features).max()
-        assert np.abs(x.features - y.features).max() <= 0.05 * scale
-    assert all(r.features.dtype == np.float32 for r in mixed.detect(frames))
+    _assert_amp_features_close(load_detector(dataclasses.replace(CONFIG, device="cuda")), mixed, frames)

@@ -13,8 +13,10 @@ activations fewer per layer) and in channels_last memory format (oneDNN's fast c
 equal the loaded model's to float rounding. ``RegionDetector.model`` stays the torchvision model as loaded, so its
 state dict is the weights file's.
 
-``amp`` (CUDA only, off by default so features match float32 runs to rounding) runs the backbone + FPN, most of
-the FLOPs, under float16 autocast and hands float32 maps on. The RPN, ROI heads and fc6 pooling stay float32:
+``amp`` (off by default so features match float32 runs to rounding) runs the backbone + FPN, most of the FLOPs,
+under autocast, float16 on CUDA and bfloat16 on the CPU, and hands float32 maps on. On a CPU with AVX512-BF16 or AMX
+bfloat16 convolutions run at twice the float32 rate (measured: ResNet-50 FPN at 800 px 0.51 s against 1.02 s on 2
+Zen 4 cores); elsewhere oneDNN emulates them, slower than float32. The RPN, ROI heads and fc6 pooling stay float32:
 torchvision's BoxCoder decodes in the deltas' dtype, and float16 coordinates are only 0.5-1 px exact at 800-1333 px
 (bfloat16: 4-8 px), so autocasting them would move boxes.
 """
@@ -45,6 +47,7 @@ GEOMETRY_DIM = 7
 # "resnet50" is torchvision's fasterrcnn_resnet50_fpn (v1); the smaller ones are the same FasterRCNN (FPN, RPN,
 # TwoMLPHead with its 1024-d fc6) on a smaller ResNet, for detectors trained in minutes on a CPU (the demo).
 BACKBONES = ("resnet50", "resnet34", "resnet18")
+AMP_DTYPES = {"cuda": torch.float16, "cpu": torch.bfloat16}  # the autocast dtype of the backbone + FPN per device
 
 
 @dataclass(frozen=True)
@@ -64,13 +67,13 @@ class DetectorConfig:
     device: str = "cpu"
     seed: int = 0  # used by random_init only
     backbone: str = "resnet50"  # one of BACKBONES; must match the weights
-    amp: bool = False  # float16 autocast of the backbone + FPN; CUDA devices only
+    amp: bool = False  # autocast of the backbone + FPN: float16 on cuda, bfloat16 on cpu
 
     def __post_init__(self):
         if not isinstance(self.amp, bool):
             raise ValueError(f"detector amp must be true or false, got {self.amp!r}")
-        if self.amp and not self.device.startswith("cuda"):
-            raise ValueError(f"detector amp needs a cuda device (float16 autocast), got device {self.device!r}")
+        if self.amp and torch.device(self.device).type not in AMP_DTYPES:
+            raise ValueError(f"detector amp runs on {sorted(AMP_DTYPES)} devices, got device {self.device!r}")
         if self.backbone not in BACKBONES:
             raise ValueError(f"detector backbone must be one of {BACKBONES}, got {self.backbone!r}")
         positive = ("min_size", "max_size", "max_regions", "rpn_post_nms_top_n", "batch_size")
@@ -200,7 +203,7 @@ class RegionDetector:
             "device": str(self.device),
             "memory_format": "channels_last",
             "batch_norm": "folded into the convolutions",
-            "amp": "float16 backbone+FPN" if self.config.amp else "off",
+            "amp": f"{AMP_DTYPES[self.device.type]} backbone+FPN".removeprefix("torch.") if self.config.amp else "off",
             "torch_threads": torch.get_num_threads(),
         }
 
@@ -208,7 +211,7 @@ class RegionDetector:
         tensors = [torch.from_numpy(f).to(self.device).permute(2, 0, 1).float().div_(255.0) for f in frames]
         image_list, _ = self.model.transform(tensors)
         batch = image_list.tensors.contiguous(memory_format=torch.channels_last)
-        with torch.autocast("cuda", dtype=torch.float16, enabled=self.config.amp):
+        with torch.autocast(self.device.type, dtype=AMP_DTYPES.get(self.device.type), enabled=self.config.amp):
             features = self._backbone_net(batch)
         return image_list, {name: maps.float() for name, maps in features.items()}
 

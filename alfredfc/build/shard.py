@@ -23,6 +23,7 @@ from alfredfc.build.pipeline import (
     finish_build, finished_build_matches, prepare_out, summary_from_manifest, write_failures_as_build_errors,
 )
 from alfredfc.build.write import write_json_atomic
+from alfredfc.torchrun import torchrun_ranks
 
 # detector.json entries that may differ between shards without changing their regions
 RUN_ONLY_DETECTOR_KEYS = ("torch_threads",)
@@ -127,13 +128,6 @@ def _detector_description(shard_dirs: Sequence[Path]) -> dict:
 
 # ---------------------------------------------------------------- torchrun
 
-def torchrun_ranks() -> tuple[int, int, int] | None:
-    """(RANK, WORLD_SIZE, LOCAL_RANK) when started by torchrun, else None."""
-    if "RANK" not in os.environ or "WORLD_SIZE" not in os.environ:
-        return None
-    return int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"]), int(os.environ.get("LOCAL_RANK", 0))
-
-
 def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
     """One shard per torchrun rank (on cuda:LOCAL_RANK when the recipe's device is cuda); rank 0 merges and returns
     the BuildSummary, the other ranks their ShardSummary."""
@@ -143,12 +137,12 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
     ranks = torchrun_ranks()
     if ranks is None:
         raise BuildError("--distributed: RANK and WORLD_SIZE are not set; start the build with torchrun")
-    rank, world, local_rank = ranks
+    rank, world = ranks.rank, ranks.world
     device = str(request.recipe["detector"]["device"])
     if device not in ("cpu", "cuda"):
         raise BuildError(f"--distributed: detector device {device!r}; use cpu or cuda (rank r takes cuda:LOCAL_RANK)")
     if device == "cuda":
-        torch.cuda.set_device(local_rank)  # "cuda" now means this rank's GPU, and detector.json still says "cuda"
+        torch.cuda.set_device(ranks.local_rank)  # "cuda" now means this rank's GPU, and detector.json still says "cuda"
     out = Path(request.out)
     dist.init_process_group("gloo", timeout=BARRIER_TIMEOUT)  # only barriers pass between ranks: no GPU needed
     try:
@@ -162,8 +156,8 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
         shard_summary = build(dataclasses.replace(request, out=shard_dirs[rank], shard=Shard(rank, world),
                                                   force=False, progress=request.progress and rank == 0))
         dist.barrier()
-        if rank != 0:
-            return shard_summary
-        return merge_shards(out, shard_dirs, strict=request.strict, progress=request.progress)
+        merged = merge_shards(out, shard_dirs, strict=request.strict, progress=request.progress) if rank == 0 else None
+        dist.barrier()  # every rank leaves gloo together: one leaving early aborts its process
+        return merged if rank == 0 else shard_summary
     finally:
         dist.destroy_process_group()

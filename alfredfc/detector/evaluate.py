@@ -94,12 +94,17 @@ def pair_recall(detector: RegionDetector, request: EvalRequest, scans) -> dict:
 
 
 def coco_map(detector: RegionDetector, frames: Sequence[DetectionFrame], min_area: int, progress: bool) -> dict:
-    """COCOeval (bbox) of the detector's regions on the replayed frames, against their instance-mask boxes."""
+    """COCOeval (bbox) of the detector's regions on the replayed frames, against their instance-mask boxes.
+
+    Frames go through the detector ``batch_size`` at a time, as in the build."""
     truths, detections = [], []
-    for frame in tqdm(frames, desc="coco eval", unit="frame", disable=not progress):
-        truth = frame_targets(frame, detector.class_names, min_area)
-        truths.append(truth)
-        detections.append(detector.detect([truth.image])[0])
+    batch_size = detector.config.batch_size
+    with tqdm(total=len(frames), desc="coco eval", unit="frame", disable=not progress) as bar:
+        for start in range(0, len(frames), batch_size):
+            batch = [frame_targets(frame, detector.class_names, min_area) for frame in frames[start:start + batch_size]]
+            truths.extend(batch)
+            detections.extend(detector.detect([truth.image for truth in batch]))
+            bar.update(len(batch))
     return coco_stats(truths, [(d.boxes, d.classes, d.scores) for d in detections], len(detector.class_names))
 
 
