@@ -6,11 +6,15 @@ naive:  the same torchvision model and weights in the default memory format, one
 bare:   the same plain model, ``model(batch)`` under inference mode with the stage's settings (detections only,
         no features, BatchNorm not folded, default memory format).
 stage:  ``RegionDetector.detect`` (one backbone pass, batched, features pooled from the same FPN maps).
+amp:    the stage with ``amp = true`` (``--amp`` only).
 
 The naive loop runs at ``--naive-min-size`` / ``--naive-proposals`` (torchvision's defaults 800 / 1000), in
-float32; when these equal the stage's and ``--amp`` is off, the outputs must agree and the script says whether they
-do. Frames are rendered 300x300 RGB (ALFRED's frame size). Without ``--weights`` the detector is random-init
-(seeded): fine for timing, the detections mean nothing. Example: python bench/bench_detect.py --frames 8 --min-size 300 --proposals 300
+float32; when these equal the stage's, the outputs must agree and the script says whether they do. ``--amp`` also
+times the stage with its backbone + FPN under autocast (bfloat16 on the CPU) and reports how many naive detections
+it still finds (same class, IoU >= 0.5): bfloat16 rounding moves scores past ties, so it is not held to agreement.
+Frames are rendered 300x300 RGB (ALFRED's frame size). Without ``--weights`` the detector is random-init (seeded):
+fine for timing, the detections mean nothing. Example: python bench/bench_detect.py --frames 8 --min-size 300
+--proposals 300
 
 Agreement is checked as region sets, not by list position: float rounding differs between the two memory
 layouts and batch sizes, so regions whose scores tie within 1e-4 may swap places, win NMS in turn or fall either
@@ -193,42 +197,48 @@ def main() -> None:
     parser.add_argument("--backbone", default="resnet50", help="must match --weights (resnet50 | resnet34 | resnet18)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--amp", action="store_true",
-                        help="the stage's backbone + FPN under autocast (bfloat16 on cpu); the naive loop stays float32")
+                        help="also time the stage with its backbone + FPN under autocast (bfloat16 on cpu)")
     args = parser.parse_args()
 
     torch.set_num_threads(args.threads)
     config = DetectorConfig(
         weights=args.weights, classes=args.classes, random_init=args.weights is None, min_size=args.min_size,
         max_size=args.max_size, max_regions=args.max_regions, rpn_post_nms_top_n=args.proposals,
-        batch_size=args.batch_size, device=args.device, backbone=args.backbone, amp=args.amp,
+        batch_size=args.batch_size, device=args.device, backbone=args.backbone,
     )
     detector = load_detector(config)
+    mixed = load_detector(dataclasses.replace(config, amp=True)) if args.amp else None
     naive_config = dataclasses.replace(
         config, min_size=args.naive_min_size, max_size=max(args.max_size, args.naive_min_size),
-        rpn_post_nms_top_n=args.naive_proposals, batch_size=1, amp=False,
+        rpn_post_nms_top_n=args.naive_proposals, batch_size=1,
     )
     same_settings = naive_config == dataclasses.replace(config, batch_size=1)
     naive_model = plain_torchvision_model(naive_config)
     frames = synthetic_frames(args.frames, seed=0)
 
+    runs = {"naive": lambda: naive_loop(naive_model, frames),
+            "bare": lambda: bare_forward(detector.model, frames, args.batch_size),
+            "stage": lambda: detector.detect(frames)}
+    if mixed is not None:
+        runs["amp"] = lambda: mixed.detect(frames)
     warm = frames[: min(2, len(frames))]  # first calls pay one-off allocation costs
     naive_loop(naive_model, warm), bare_forward(detector.model, warm, args.batch_size), detector.detect(warm)
-    best = {"naive": float("inf"), "bare": float("inf"), "stage": float("inf")}
-    for _ in range(args.repeats):
-        seconds, naive = timed(lambda: naive_loop(naive_model, frames))
-        best["naive"] = min(best["naive"], seconds)
-        seconds, _ = timed(lambda: bare_forward(detector.model, frames, args.batch_size))
-        best["bare"] = min(best["bare"], seconds)
-        seconds, stage = timed(lambda: detector.detect(frames))
-        best["stage"] = min(best["stage"], seconds)
+    if mixed is not None:
+        mixed.detect(warm)
+    best, outputs = {name: float("inf") for name in runs}, {}
+    for _ in range(args.repeats):  # interleaved, so that a slow spell of the machine hits every run alike
+        for name, run in runs.items():
+            seconds, outputs[name] = timed(run)
+            best[name] = min(best[name], seconds)
+    naive, stage = outputs["naive"], outputs["stage"]
 
     fps = {name: args.frames / seconds for name, seconds in best.items()}
     print(f"device {args.device}, torch threads {torch.get_num_threads()}, {args.frames} frames 300x300, "
           f"weights {detector.describe()['weights_source']}")
-    print(f"stage: min_size {args.min_size}, proposals {args.proposals}, batch {args.batch_size}, "
-          f"amp {detector.describe()['amp']}; "
-          f"naive: min_size {args.naive_min_size}, proposals {args.naive_proposals}, batch 1")
-    for name in ("naive", "bare", "stage"):
+    print(f"stage: min_size {args.min_size}, proposals {args.proposals}, batch {args.batch_size}; "
+          f"naive: min_size {args.naive_min_size}, proposals {args.naive_proposals}, batch 1"
+          + (f"; amp: the stage with {mixed.describe()['amp']}" if mixed is not None else ""))
+    for name in runs:
         print(f"{name:6s} {fps[name]:7.2f} frames/s  ({best[name]:.2f} s)")
     print(f"stage / naive speed: {fps['stage'] / fps['naive']:.2f}x")
     print(f"stage overhead over bare forward: {100 * (best['stage'] / best['bare'] - 1):+.1f}%")
@@ -241,15 +251,20 @@ def main() -> None:
               f"{floor_decisive - len(floor_missed)}/{floor_decisive} found; {floor_details}")
         own = len(missed - floor_missed)  # misses that torchvision's own re-rounding does not share
         verdict = "yes" if own <= len(floor_missed) else "no"
-        outputs = (f"outputs agree to float rounding: {verdict} (stage missed {len(missed)} of {decisive} decisive "
-                   f"regions, {len(missed) - own} of them also missed by torchvision under a layout change, which "
-                   f"missed {len(floor_missed)})")
+        agree = (f"outputs agree to float rounding: {verdict} (stage missed {len(missed)} of {decisive} decisive "
+                 f"regions, {len(missed) - own} of them also missed by torchvision under a layout change, which "
+                 f"missed {len(floor_missed)})")
     else:
-        outputs = f"naive detections matched by the stage (same class, IoU >= 0.5) {matched_fraction(stage, naive):.1%}"
-        print(f"settings differ, outputs not expected to agree; {outputs}")
+        agree = f"naive detections matched by the stage (same class, IoU >= 0.5) {matched_fraction(stage, naive):.1%}"
+        print(f"settings differ, outputs not expected to agree; {agree}")
+    amp = ""
+    if mixed is not None:
+        amp = (f"; amp {fps['amp']:.2f} frames/s, {fps['amp'] / fps['naive']:.2f}x naive, "
+               f"{fps['amp'] / fps['stage']:.2f}x stage, naive detections matched (same class, IoU >= 0.5) "
+               f"{matched_fraction(outputs['amp'], naive):.1%}")
+        print(f"amp / naive speed: {fps['amp'] / fps['naive']:.2f}x, amp / stage: {fps['amp'] / fps['stage']:.2f}x")
     print(f"summary: stage {fps['stage']:.2f} frames/s, naive {fps['naive']:.2f}, "
-          f"{fps['stage'] / fps['naive']:.2f}x; {outputs}")
-
+          f"{fps['stage'] / fps['naive']:.2f}x; {agree}{amp}")
 
 if __name__ == "__main__":
     main()

@@ -160,3 +160,18 @@ def test_missing_detector_weights_is_a_clear_error(synth_root, tmp_path, capsys,
     assert code == 1
     error = capsys.readouterr().err
     assert "fasterrcnn_resnet50_fpn_coco" in error and "--detector-weights" in error
+
+
+def test_amp_build_on_cpu_records_bfloat16_and_keeps_float32_features(synth_root, tmp_path):
+    """`--set detector.amp=true` on the CPU: the manifest says bfloat16, features stay float32 and near a float32 build."""
+    small = ("--set", 'detector.backbone="resnet18"', "--limit", "4")
+    exact, mixed = tmp_path / "float32", tmp_path / "amp"
+    assert main(build_args(synth_root, exact, *small)) == 0
+    assert main(build_args(synth_root, mixed, *small, "--set", "detector.amp=true")) == 0
+    (exact_manifest, _, _, exact_regions), (mixed_manifest, _, _, mixed_regions) = load(exact), load(mixed)
+    assert exact_manifest["detector"]["amp"] == "off"
+    assert mixed_manifest["detector"]["amp"] == "bfloat16 backbone+FPN"
+    a, b = np.asarray(exact_regions["features"]), np.asarray(mixed_regions["features"])
+    assert b.dtype == np.float32 and a.shape == b.shape
+    assert 0 < np.abs(a - b).max() <= 0.05 * np.abs(a).max()
+    assert np.array_equal(exact_regions["boxes"], mixed_regions["boxes"])  # the oracle's boxes: the same regions
