@@ -57,25 +57,28 @@ def synthetic_frames(count: int, seed: int) -> list[np.ndarray]:
     return frames
 
 
-def to_tensor(frame: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(frame).permute(2, 0, 1).float() / 255.0
+def to_tensor(frame: np.ndarray, device: torch.device) -> torch.Tensor:
+    return torch.from_numpy(frame).to(device).permute(2, 0, 1).float() / 255.0
+
+
+def model_device(model) -> torch.device:
+    return next(model.parameters()).device
 
 
 def naive_loop(model, frames: list[np.ndarray]) -> list[FrameRegions]:
     results = []
     with torch.no_grad():
         for frame in frames:
-            image = to_tensor(frame)
+            image = to_tensor(frame, model_device(model))
             detection = model([image])[0]
             image_list, _ = model.transform([image])  # second pass, for the features
             features = model.backbone(image_list.tensors)
             boxes = resize_boxes(detection["boxes"], list(frame.shape[:2]), list(image_list.image_sizes[0]))
             pooled = model.roi_heads.box_roi_pool(features, [boxes], image_list.image_sizes)
             vectors = F.relu(model.roi_heads.box_head.fc6(pooled.flatten(1)))
-            results.append(FrameRegions(
-                detection["boxes"].numpy(), detection["scores"].numpy(), detection["labels"].numpy(),
-                vectors.numpy(), box_geometry(detection["boxes"].numpy(), frame.shape[1], frame.shape[0]),
-            ))
+            boxes, scores, labels = (detection[key].cpu().numpy() for key in ("boxes", "scores", "labels"))
+            results.append(FrameRegions(boxes, scores, labels, vectors.cpu().numpy(),
+                                        box_geometry(boxes, frame.shape[1], frame.shape[0])))
     return results
 
 
@@ -92,9 +95,12 @@ def channels_last_copy(model):
 
 
 def bare_forward(model, frames: list[np.ndarray], batch_size: int) -> None:
+    device = model_device(model)
     with torch.inference_mode():
         for start in range(0, len(frames), batch_size):
-            model([to_tensor(frame) for frame in frames[start:start + batch_size]])
+            model([to_tensor(frame, device) for frame in frames[start:start + batch_size]])
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)  # the other runs end in .cpu(), which waits for the GPU
 
 
 SCORE_TIE = 1e-4
@@ -233,7 +239,8 @@ def main() -> None:
     naive, stage = outputs["naive"], outputs["stage"]
 
     fps = {name: args.frames / seconds for name, seconds in best.items()}
-    print(f"device {args.device}, torch threads {torch.get_num_threads()}, {args.frames} frames 300x300, "
+    card = f" ({torch.cuda.get_device_name(detector.device)})" if detector.device.type == "cuda" else ""
+    print(f"device {args.device}{card}, torch threads {torch.get_num_threads()}, {args.frames} frames 300x300, "
           f"weights {detector.describe()['weights_source']}")
     print(f"stage: min_size {args.min_size}, proposals {args.proposals}, batch {args.batch_size}; "
           f"naive: min_size {args.naive_min_size}, proposals {args.naive_proposals}, batch 1"
@@ -263,7 +270,7 @@ def main() -> None:
                f"{fps['amp'] / fps['stage']:.2f}x stage, naive detections matched (same class, IoU >= 0.5) "
                f"{matched_fraction(outputs['amp'], naive):.1%}")
         print(f"amp / naive speed: {fps['amp'] / fps['naive']:.2f}x, amp / stage: {fps['amp'] / fps['stage']:.2f}x")
-    print(f"summary: stage {fps['stage']:.2f} frames/s, naive {fps['naive']:.2f}, "
+    print(f"summary: {args.device}{card}, stage {fps['stage']:.2f} frames/s, naive {fps['naive']:.2f}, "
           f"{fps['stage'] / fps['naive']:.2f}x; {agree}{amp}")
 
 if __name__ == "__main__":

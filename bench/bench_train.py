@@ -1,4 +1,9 @@
-"""Training steps per second at batch 8 and inference ms per sample, paper-size models, random inputs on CPU."""
+"""Training steps per second at batch 8 and inference ms per sample, paper-size models, random inputs.
+
+Steps run as ``alfredfc train`` runs them (bfloat16 autocast on cuda), after one untimed warm-up step, with the GPU
+synchronised before each clock reading; the paper's 20000 steps took 20 minutes on an RTX 3090, and the script
+prints what they would take at the measured rate (training steps only, no evaluation).
+"""
 
 import argparse
 import time
@@ -6,6 +11,9 @@ import time
 import torch
 
 from alfredfc.model import ModelConfig, Regions, SampleBatch, Text, build_model, compute_outputs
+from alfredfc.train import autocast
+
+PAPER_STEPS = 20000
 
 
 def random_batch(size: int, tokens: int, regions: int) -> SampleBatch:
@@ -15,6 +23,13 @@ def random_batch(size: int, tokens: int, regions: int) -> SampleBatch:
     labels = torch.randint(0, 2, (size,))
     return SampleBatch(Text(torch.randint(5, 30522, (size, tokens)), torch.ones(size, tokens, dtype=torch.bool)),
                        reg(1), reg(1), reg(regions), reg(regions), labels, labels, labels)
+
+
+def clock(device: torch.device) -> float:
+    """perf_counter once the device has finished its queued work."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return time.perf_counter()
 
 
 def main() -> None:
@@ -32,22 +47,33 @@ def main() -> None:
         model = build_model(config).to(device)
         optimizer = torch.optim.Adam(model.parameters(), lr=8e-5)
         batch = random_batch(8, 16, config.context_regions).to(device)
-        start = time.perf_counter()
-        for _ in range(args.steps):
+
+        def train_step():
             optimizer.zero_grad()
-            compute_outputs(model, batch).loss.backward()
+            with autocast(device):
+                loss = compute_outputs(model, batch).loss
+            loss.backward()
             optimizer.step()
-        steps_per_second = args.steps / (time.perf_counter() - start)
+
+        train_step()  # warm-up: first-call allocations and kernel choices
+        start = clock(device)
+        for _ in range(args.steps):
+            train_step()
+        steps_per_second = args.steps / (clock(device) - start)
         model.eval()
         big = random_batch(64, 16, config.context_regions).to(device)
-        with torch.no_grad():
+        with torch.no_grad(), autocast(device):
             compute_outputs(model, big)
-            start = time.perf_counter()
+            start = clock(device)
             compute_outputs(model, big)
-        ms = 1000 * (time.perf_counter() - start) / 64
-        print(f"{kind}: {steps_per_second:.2f} training steps/s at batch 8; {ms:.2f} ms inference per sample")
-        figures.append(f"{kind} {steps_per_second:.2f} steps/s, {ms:.2f} ms/sample")
-    print(f"summary: {'; '.join(figures)} ({device}, {torch.get_num_threads()} threads)")
+            ms = 1000 * (clock(device) - start) / 64
+        minutes = PAPER_STEPS / steps_per_second / 60
+        print(f"{kind}: {steps_per_second:.2f} training steps/s at batch 8 ({PAPER_STEPS} steps: {minutes:.1f} min); "
+              f"{ms:.2f} ms inference per sample")
+        figures.append(f"{kind} {steps_per_second:.2f} steps/s ({PAPER_STEPS} steps {minutes:.1f} min), "
+                       f"{ms:.2f} ms/sample")
+    where = torch.cuda.get_device_name(device) if device.type == "cuda" else f"{torch.get_num_threads()} CPU threads"
+    print(f"summary: {'; '.join(figures)} ({where})")
 
 
 if __name__ == "__main__":
