@@ -67,9 +67,10 @@ def model_device(model) -> torch.device:
 
 def naive_loop(model, frames: list[np.ndarray]) -> list[FrameRegions]:
     results = []
+    device = model_device(model)
     with torch.no_grad():
         for frame in frames:
-            image = to_tensor(frame, model_device(model))
+            image = to_tensor(frame, device)
             detection = model([image])[0]
             image_list, _ = model.transform([image])  # second pass, for the features
             features = model.backbone(image_list.tensors)
@@ -222,19 +223,17 @@ def main() -> None:
     naive_model = plain_torchvision_model(naive_config)
     frames = synthetic_frames(args.frames, seed=0)
 
-    runs = {"naive": lambda: naive_loop(naive_model, frames),
-            "bare": lambda: bare_forward(detector.model, frames, args.batch_size),
-            "stage": lambda: detector.detect(frames)}
+    runs = {"naive": lambda images: naive_loop(naive_model, images),
+            "bare": lambda images: bare_forward(detector.model, images, args.batch_size),
+            "stage": detector.detect}
     if mixed is not None:
-        runs["amp"] = lambda: mixed.detect(frames)
-    warm = frames[: min(2, len(frames))]  # first calls pay one-off allocation costs
-    naive_loop(naive_model, warm), bare_forward(detector.model, warm, args.batch_size), detector.detect(warm)
-    if mixed is not None:
-        mixed.detect(warm)
+        runs["amp"] = mixed.detect
+    for run in runs.values():  # first calls pay one-off allocation costs
+        run(frames[:2])
     best, outputs = {name: float("inf") for name in runs}, {}
     for _ in range(args.repeats):  # interleaved, so that a slow spell of the machine hits every run alike
         for name, run in runs.items():
-            seconds, outputs[name] = timed(run)
+            seconds, outputs[name] = timed(lambda: run(frames))
             best[name] = min(best[name], seconds)
     naive, stage = outputs["naive"], outputs["stage"]
 

@@ -203,7 +203,7 @@ class RegionDetector:
             "device": str(self.device),
             "memory_format": "channels_last",
             "batch_norm": "folded into the convolutions",
-            "amp": f"{AMP_DTYPES[self.device.type]} backbone+FPN".removeprefix("torch.") if self.config.amp else "off",
+            "amp": f"{_dtype_name(AMP_DTYPES[self.device.type])} backbone+FPN" if self.config.amp else "off",
             "torch_threads": torch.get_num_threads(),
         }
 
@@ -340,6 +340,10 @@ def _fold(conv: torch.nn.Conv2d, norm: torch.nn.Module) -> torch.nn.Conv2d:
     fused.weight, fused.bias = fuse_conv_bn_weights(conv.weight, conv.bias, norm.running_mean, norm.running_var,
                                                     norm.eps, norm.weight, norm.bias)
     return fused
+
+
+def _dtype_name(dtype: torch.dtype) -> str:
+    return str(dtype).removeprefix("torch.")
 
 
 def _check_frames(images: Sequence[np.ndarray]) -> list[np.ndarray]:
