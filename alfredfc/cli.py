@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+import alfredfc
+
 # (command name, module under alfredfc.commands, one-line help)
 COMMANDS: list[tuple[str, str, str]] = [
     ("build", "build", "build the ALFRED-fc dataset from an ALFRED root"),
@@ -32,6 +34,7 @@ COMMANDS: list[tuple[str, str, str]] = [
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="alfredfc", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"alfredfc {alfredfc.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, module_name, help_text in COMMANDS:
         module = importlib.import_module(f"alfredfc.commands.{module_name}")

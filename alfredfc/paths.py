@@ -1,8 +1,20 @@
-"""Where the files that ship beside the package live (recipes/, manifests/ at the repository root)."""
+"""Where the files that ship with the package live: recipes/ and manifests/.
+
+In the repository they sit at the top level; a wheel carries them inside the package (pyproject.toml maps the
+packages ``alfredfc.recipes`` and ``alfredfc.manifests`` onto those folders), so an installed alfredfc finds them
+beside its modules and a checkout (or an editable install) finds them beside the package folder.
+"""
 
 from pathlib import Path
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-RECIPES_DIR = PROJECT_ROOT / "recipes"
-MANIFESTS_DIR = PROJECT_ROOT / "manifests"
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def _shipped(name: str) -> Path:
+    inside = PACKAGE_DIR / name
+    return inside if inside.is_dir() else PACKAGE_DIR.parent / name
+
+
+RECIPES_DIR = _shipped("recipes")
+MANIFESTS_DIR = _shipped("manifests")
 DEFAULT_RECIPE = RECIPES_DIR / "alfred-fc.toml"

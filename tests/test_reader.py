@@ -22,6 +22,11 @@ from alfredfc.alfred.walk import ALL_SPLITS, find_split_dirs, walk_episodes
 
 REAL_ROOT = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
 needs_real = pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
+# real files on every machine: 6 pick_and_place_simple trajectories, one per rule case (tests/fixtures/alfred-json)
+VENDORED_ROOT = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
+# (root, pick_and_place_simple trajectories, of which without a pair)
+REAL_ROOTS = [pytest.param(VENDORED_ROOT, 6, 1, id="vendored"),
+              pytest.param(REAL_ROOT, 1034 + 46 + 30, 22, id="shared", marks=needs_real)]
 
 APPLE, KNIFE, DESK, FRIDGE = "Apple|+01.00|+00.90|-02.00", "ButterKnife|+00.50|+00.90|-01.00", "Desk|-00.87|-00.01|-02.44", "Fridge|+02.00|+00.00|-03.00"
 SLICE = APPLE + "|AppleSliced_3"
@@ -335,10 +340,10 @@ def independent_extraction(traj_path):
     }
 
 
-@needs_real
-def test_real_episodes_match_an_independent_extraction():
-    scans = list(walk_episodes(REAL_ROOT, check_frames=False))
-    assert len(scans) == 1034 + 46 + 30
+@pytest.mark.parametrize("root, trajectories, without_pair", REAL_ROOTS)
+def test_real_episodes_match_an_independent_extraction(root, trajectories, without_pair):
+    scans = list(walk_episodes(root, check_frames=False))
+    assert len(scans) == trajectories
     no_pair = 0
     for scan in scans:
         expected = independent_extraction(scan.traj_path)
@@ -352,12 +357,12 @@ def test_real_episodes_match_an_independent_extraction():
         for key in ("scene", "object_type", "receptacle_type", "target_image", "destination_image", "target_box", "destination_box", "n_instructions"):
             assert record[key] == expected[key], (scan.episode_id, key)
         assert record["receptacle_type"] == expected["parent_target"]
-    assert no_pair == 22
+    assert no_pair == without_pair
 
 
-@needs_real
-def test_real_masks_agree_with_point_and_bbox():
-    for scan in walk_episodes(REAL_ROOT, check_frames=False):
+@pytest.mark.parametrize("root, trajectories, without_pair", REAL_ROOTS)
+def test_real_masks_agree_with_point_and_bbox(root, trajectories, without_pair):
+    for scan in walk_episodes(root, check_frames=False):
         if scan.pair is None:
             continue
         for interaction, box in ((scan.pair.pickup, scan.pair.target_box), (scan.pair.put, scan.pair.destination_box)):

@@ -13,6 +13,7 @@ from alfredfc.paths import MANIFESTS_DIR
 
 REAL_ROOT = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
 needs_real = pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
+VENDORED_ROOT = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"  # real, on every machine
 SHIPPED_MANIFEST = MANIFESTS_DIR / "alfred-json_2.1.0-pick_and_place_simple.jsonl"
 
 
@@ -22,8 +23,8 @@ def scan_json(capsys, *args):
 
 
 def copy_episodes(destination_root, count):
-    """The first ``count`` real train pick_and_place_simple trial folders, copied in the real layout."""
-    trials = sorted((REAL_ROOT / "train").glob("pick_and_place_simple-*/*/traj_data.json"))[:count]
+    """The first ``count`` (at most 4) vendored real train pick_and_place_simple trial folders, in the real layout."""
+    trials = sorted((VENDORED_ROOT / "train").glob("pick_and_place_simple-*/*/traj_data.json"))[:count]
     copies = []
     for traj in trials:
         target = destination_root / "train" / traj.parent.parent.name / traj.parent.name
@@ -58,7 +59,15 @@ def test_manifest_command_reproduces_the_shipped_manifest(tmp_path, capsys):
     assert out.read_bytes() == SHIPPED_MANIFEST.read_bytes()
 
 
-@needs_real
+def test_scan_of_the_vendored_real_files_matches_the_shipped_manifest(capsys):
+    report = scan_json(capsys, "--alfred-root", str(VENDORED_ROOT))
+    counts = {split: (c["episodes"], c["pairs"], c["rejects"]) for split, c in report["splits"].items()}
+    assert counts == {"train": (4, 3, {"no_pickup_put_pair": 1}), "valid_seen": (1, 1, {}), "valid_unseen": (1, 1, {})}
+    assert report["unusable_splits"] == {s: {"trajectories": 1, "rejects": {"no_plan": 1}} for s in ("tests_seen", "tests_unseen")}
+    assert report["manifest"]["matching"] == 6 and not report["manifest"]["modified"]
+    assert len(report["manifest"]["missing"]) == 1110 - 6
+
+
 def test_scan_reports_missing_modified_and_unlisted_episodes(tmp_path, capsys):
     root = tmp_path / "json_2.1.0"
     first, second, third, fourth = copy_episodes(root, 4)
@@ -80,7 +89,6 @@ def test_scan_reports_missing_modified_and_unlisted_episodes(tmp_path, capsys):
     assert len(shipped["manifest"]["missing"]) == 1110 - 3 and as_id(first) in shipped["manifest"]["missing"]
 
 
-@needs_real
 def test_scan_counts_frames_present(tmp_path, capsys):
     (trial,) = copy_episodes(tmp_path / "full_2.1.0", 1)
     jsonl = tmp_path / "episodes.jsonl"

@@ -97,3 +97,33 @@ def test_semantic_corruptions_are_each_named(built_dataset, tmp_path, capsys):
 def test_missing_manifest_is_an_error(tmp_path, capsys):
     code, text = validate(tmp_path, capsys)
     assert code == 1 and "no manifest" in text
+
+
+def test_the_manifest_records_the_build_environment(built_dataset):
+    import platform
+
+    import torch
+    import torchvision
+
+    environment = json.loads((built_dataset / "manifest.json").read_text())["environment"]
+    assert environment["python"] == platform.python_version()
+    for package, module in (("torch", torch), ("torchvision", torchvision)):  # metadata has no local "+cu..." tag
+        assert environment["packages"][package].split("+")[0] == module.__version__.split("+")[0]
+    assert set(environment["packages"]) >= {"opencv-python-headless", "numpy", "pillow", "pycocotools", "tokenizers"}
+    assert all(environment["packages"].values())
+    assert environment["device"] == "cpu" and environment["gpu"] is None and environment["cpu"]
+    assert environment["torch_threads"] == 2
+
+
+def test_other_installed_versions_are_a_note_not_a_problem(built_dataset, tmp_path, capsys):
+    out = corrupted(built_dataset, tmp_path / "out")
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["environment"]["packages"]["numpy"] = "0.0.1"
+    write_json_atomic(out / "manifest.json", manifest)
+    code, text = validate(out, capsys)
+    assert code == 0, text
+    assert "note: numpy: built with 0.0.1, installed " in text and "valid" in text
+    del manifest["environment"]
+    write_json_atomic(out / "manifest.json", manifest)
+    code, text = validate(out, capsys)
+    assert code == 0 and "records no build environment" in text

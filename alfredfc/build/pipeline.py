@@ -50,6 +50,7 @@ from alfredfc.build.split import SplitConfig, make_splits
 from alfredfc.build.write import (
     file_checksums, read_jsonl, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
+from alfredfc.environment import build_environment
 
 FORMAT_VERSION = 1
 CHUNK_PAIRS = 16  # pairs per resumable unit of work
@@ -579,6 +580,7 @@ def _write_manifest(out: Path, request: BuildRequest, key: dict, source: dict, r
         "shortfalls": result.shortfalls,
         "recall_at_positive_iou": recall,
         "build_key": key,
+        "environment": build_environment(str(detector["device"])),
         "files": file_checksums(out, relative),
     }
     write_json_atomic(out / "manifest.json", manifest)

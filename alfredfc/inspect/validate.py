@@ -19,6 +19,7 @@ from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.build.label import box_iou, region_labels
 from alfredfc.build.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id
 from alfredfc.build.write import file_checksums, read_jsonl, read_manifest
+from alfredfc.environment import version_differences
 from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, region_path, samples_path
 
 FEATURE_SIZE = 1024
@@ -351,6 +352,18 @@ def validate_dataset(out: Path) -> list[str]:
     problems += check_samples(pairs, samples, arrays, config)
     problems += check_splits(pairs, samples, manifest, config)
     return problems
+
+
+def environment_notes(out: Path) -> list[str]:
+    """Where this machine's package versions differ from the build's (not a problem: byte-identity's premise)."""
+    try:
+        recorded = read_manifest(Path(out)).get("environment")
+    except (OSError, ValueError, AttributeError):
+        return []  # validate_dataset reports the manifest itself
+    differences = version_differences(recorded)
+    if not differences:
+        return []
+    return [f"{line} (a rebuild here may differ in its last bits)" for line in differences]
 
 
 def summary(out: Path) -> str:
