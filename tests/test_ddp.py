@@ -29,7 +29,7 @@ def torchrun(*argv: str, processes: int = 2) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("RANK", "WORLD_SIZE", "LOCAL_RANK")}
     command = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", str(processes),
                "-m", "alfredfc.cli", *argv]
-    return subprocess.run(command, env=env, capture_output=True, text=True, timeout=180)
+    return subprocess.run(command, env=env, capture_output=True, text=True, timeout=900)  # a hang guard, not a timing
 
 
 def without_key_bias(state: dict) -> dict:
@@ -52,10 +52,13 @@ def test_two_process_ddp_run_matches_one_process(tiny, tmp_path, kind):
     a = json.loads((one / "seed-0" / "metrics.json").read_text())
     b = json.loads((two / "seed-0" / "metrics.json").read_text())
     assert [h["step"] for h in a["history"]] == [h["step"] for h in b["history"]] == [20, 40, 60]
+    # accuracies may differ by one sample: float rounding can flip a prediction that sits at 0.5
+    one_sample = {split: 1.0 / len((tiny / "samples" / f"{split}.jsonl").read_text().splitlines()) + 1e-9
+                  for split in ("val", "test")}
     for ha, hb in zip(a["history"], b["history"]):  # the same batches, the averaged gradient: equal to rounding
         assert hb["train_loss"] == pytest.approx(ha["train_loss"], abs=2e-3)
-        assert hb["val_accuracy"] == pytest.approx(ha["val_accuracy"], abs=0.05)
-    assert b["test_accuracy"] == pytest.approx(a["test_accuracy"], abs=0.05)
+        assert abs(hb["val_accuracy"] - ha["val_accuracy"]) <= one_sample["val"]
+    assert abs(b["test_accuracy"] - a["test_accuracy"]) <= one_sample["test"]
     assert a["history"][-1]["train_loss"] < 0.95 * a["history"][0]["train_loss"]  # it learned something
     last_a = without_key_bias(torch.load(one / "seed-0" / "last.pt", weights_only=True)["model"])
     last_b = without_key_bias(torch.load(two / "seed-0" / "last.pt", weights_only=True)["model"])

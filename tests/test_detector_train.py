@@ -5,12 +5,17 @@ the build test's detector is overfit in 80 steps (about a minute) on the three r
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from alfredfc.alfred.types import ALFRED_TYPES
+from alfredfc.alfred.frames import load_frame
+from alfredfc.build.detect import detector_model
 from alfredfc.build.detector_weights import BACKGROUND, load_class_names, save_class_names
+from alfredfc.build.label import box_iou
 from alfredfc.cli import main
 from alfredfc.detector import train as train_module
 from alfredfc.detector.train import TrainRequest, class_names, train_detector
@@ -119,17 +124,52 @@ def test_start_weights_of_another_backbone_are_refused(trained, one_episode_root
     assert "does not fit" in capsys.readouterr().err
 
 
-def test_a_build_on_the_trained_weights_has_target_and_destination_positives(trained, one_episode_root, tmp_path,
-                                                                           capsys):
+def own_detections(weights: Path, image: Path, min_size: int, score_threshold: float) -> np.ndarray:
+    """Boxes the trained weights give one frame through torchvision's own forward (not the detect stage's)."""
+    model = detector_model("resnet18", len(class_names()), min_size=min_size, max_size=min_size,
+                           box_score_thresh=score_threshold)
+    model.load_state_dict(torch.load(weights, weights_only=True))
+    rgb = load_frame(image)
+    with torch.no_grad():
+        found = model.eval()([torch.from_numpy(rgb).permute(2, 0, 1).float().div(255.0)])[0]
+    return found["boxes"].numpy()
+
+
+def best_iou(boxes: np.ndarray, truth) -> float:
+    return max((box_iou(tuple(map(float, box)), tuple(truth)) for box in boxes), default=0.0)
+
+
+def test_a_build_on_the_trained_weights_takes_their_detections_and_finds_the_ground_truth(
+        trained, one_episode_root, tmp_path, capsys):
+    """The build's regions are the trained weights' own detections, so it finds each ground-truth box they find.
+
+    The verdict does not hang on where 80 steps of training land: the positives are asserted for the frames whose
+    ground truth the weights' own forward finds clear of the threshold (IoU >= 0.75, the 80-step run gives
+    0.8-0.9), the weights must find each box at IoU >= 0.5 (a margin under 0.7), and the regions are compared with
+    the weights' detections to a pixel, not to the last digit."""
     out = tmp_path / "built"
     assert main(build_args(one_episode_root, out, "--detector", "fasterrcnn_resnet50_fpn", "--detector-weights",
                            str(trained / "detector.pth"), "--set", "detector.random_init=false",
                            "--set", 'detector.backbone="resnet18"', "--set", "detector.min_size=160",
                            "--set", "detector.max_size=160", "--set", "detector.score_threshold=0.01")) == 0
-    assert "ground truth found at IoU >= positive threshold: target 100.0%, destination 100.0%" in capsys.readouterr().out
+    printed = capsys.readouterr().out
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["detector"]["backbone"] == "resnet18"
     assert manifest["detector"]["weights_source"] == "file" and manifest["detector"]["num_classes"] == 114
-    assert manifest["recall_at_positive_iou"] == {"target": 1.0, "destination": 1.0}
+
+    (pair,) = [json.loads(line) for line in (out / "pairs.jsonl").read_text().splitlines()]
+    boxes, iou = np.load(out / "regions" / "boxes.npy"), np.load(out / "regions" / "iou.npy")
     samples = [json.loads(line) for path in (out / "samples").glob("*.jsonl") for line in path.read_text().splitlines()]
-    assert any(s["y_targ"] == 1 and s["y_dest"] == 1 for s in samples)  # a positive: both regions at IoU >= 0.7
+    for frame in ("target", "destination"):
+        start, stop = pair[f"{frame}_regions"]
+        own = own_detections(trained / "detector.pth", out / pair["images"][frame], 160, 0.05)
+        for box in own:  # every confident detection of the weights is a region of the build, to a pixel
+            assert np.abs(boxes[start:stop] - box).max(axis=1).min() <= 1.0, (frame, box)
+        found = best_iou(own, pair[f"{frame}_box"])
+        assert found >= 0.5, f"the trained weights miss the {frame} (best IoU {found:.2f}): training is broken"
+        if found >= 0.75:
+            assert iou[start:stop].max() >= 0.7 and manifest["recall_at_positive_iou"][frame] == 1.0
+            assert any(s[f"{frame}_iou"] >= 0.7 and s[f"y_{frame[:4]}"] == 1 for s in samples), frame
+    recall = manifest["recall_at_positive_iou"]
+    assert (f"ground truth found at IoU >= positive threshold: target {100 * recall['target']:.1f}%, "
+            f"destination {100 * recall['destination']:.1f}%") in printed

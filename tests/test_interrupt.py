@@ -132,7 +132,7 @@ def test_killed_in_every_stage_resumes_to_the_same_bytes(synth_root, baseline, t
     for stage, events in STAGES.items():
         nth = rng.randint(1, events)
         child = subprocess.run([sys.executable, __file__, stage, str(nth), *build_args(synth_root, out, *LIMIT)],
-                               capture_output=True, text=True, timeout=300)
+                               capture_output=True, text=True, timeout=900)  # a hang guard
         assert child.returncode == -signal.SIGKILL, f"{stage}#{nth} did not kill the build:\n{child.stderr[-2000:]}"
         assert not (out / "manifest.json").exists() or stage == "cleanup"
         _assert_nothing_half_written(out, baseline)

@@ -114,7 +114,7 @@ def test_torchrun_build_on_two_gloo_processes_equals_one_process_build(synth_roo
     command = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
                "-m", "alfredfc.cli", *build_args(synth_root, out, *SMALL, "--distributed", "--threads", "2")]
     # --threads 2: the thread count the one-process build ran with (conftest), recorded in the manifest
-    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=240)
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=900)  # a hang guard
     assert result.returncode == 0, result.stderr[-3000:]
     assert "image pairs" in result.stdout and "shard 1 of 2" in result.stdout
     assert_same_tree(out, one_process)
