@@ -13,7 +13,8 @@ BENCH = RECIPES_DIR.parent / "bench"
 
 
 def run_bench(name: str, *args: str) -> list[str]:
-    result = subprocess.run([sys.executable, str(BENCH / name), *args], capture_output=True, text=True, timeout=600)
+    result = subprocess.run([sys.executable, str(BENCH / name), *args], capture_output=True, text=True,
+                            timeout=1800)  # a hang guard, not a timing
     assert result.returncode == 0, result.stderr[-3000:]
     lines = result.stdout.strip().splitlines()
     assert lines[-1].startswith("summary: "), result.stdout

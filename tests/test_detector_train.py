@@ -124,29 +124,33 @@ def test_start_weights_of_another_backbone_are_refused(trained, one_episode_root
     assert "does not fit" in capsys.readouterr().err
 
 
-def own_detections(weights: Path, image: Path, min_size: int, score_threshold: float) -> np.ndarray:
-    """Boxes the trained weights give one frame through torchvision's own forward (not the detect stage's)."""
-    model = detector_model("resnet18", len(class_names()), min_size=min_size, max_size=min_size,
-                           box_score_thresh=score_threshold)
+def own_detections(weights: Path, image: Path, detector: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes and scores the trained weights give one frame through torchvision's own forward (not the detect
+    stage's folded, batched path), with the settings the build's manifest records."""
+    model = detector_model(detector["backbone"], detector["num_classes"], min_size=detector["min_size"],
+                           max_size=detector["max_size"], box_score_thresh=detector["score_threshold"],
+                           box_nms_thresh=detector["nms_threshold"], box_detections_per_img=detector["max_regions"],
+                           rpn_post_nms_top_n_test=detector["rpn_post_nms_top_n"])
     model.load_state_dict(torch.load(weights, weights_only=True))
-    rgb = load_frame(image)
     with torch.no_grad():
-        found = model.eval()([torch.from_numpy(rgb).permute(2, 0, 1).float().div(255.0)])[0]
-    return found["boxes"].numpy()
+        found = model.eval()([torch.from_numpy(load_frame(image)).permute(2, 0, 1).float().div(255.0)])[0]
+    return found["boxes"].numpy(), found["scores"].numpy()
 
 
 def best_iou(boxes: np.ndarray, truth) -> float:
-    return max((box_iou(tuple(map(float, box)), tuple(truth)) for box in boxes), default=0.0)
+    return float(box_iou(boxes, np.array([truth], np.float32)).max()) if len(boxes) else 0.0
 
 
 def test_a_build_on_the_trained_weights_takes_their_detections_and_finds_the_ground_truth(
         trained, one_episode_root, tmp_path, capsys):
     """The build's regions are the trained weights' own detections, so it finds each ground-truth box they find.
 
-    The verdict does not hang on where 80 steps of training land: the positives are asserted for the frames whose
-    ground truth the weights' own forward finds clear of the threshold (IoU >= 0.75, the 80-step run gives
-    0.8-0.9), the weights must find each box at IoU >= 0.5 (a margin under 0.7), and the regions are compared with
-    the weights' detections to a pixel, not to the last digit."""
+    The verdict does not hang on where 80 steps of training land: the regions are compared with the weights' own
+    detections to a pixel; the build's recall must agree with them wherever their best IoU is clear of the 0.7
+    threshold (>= 0.75 or <= 0.65); the weights must find each box at IoU >= 0.5 (training works); a positive
+    sample is required when both are clear. Measured for this fixture on torch 2.14.1 (80 steps, loss 1.037):
+    target 0.87, destination 0.69 on the masked after-place frame (0.79 on the unmasked one), which is why the
+    earlier form of this test, requiring 100% recall, failed on a fresh install."""
     out = tmp_path / "built"
     assert main(build_args(one_episode_root, out, "--detector", "fasterrcnn_resnet50_fpn", "--detector-weights",
                            str(trained / "detector.pth"), "--set", "detector.random_init=false",
@@ -160,16 +164,21 @@ def test_a_build_on_the_trained_weights_takes_their_detections_and_finds_the_gro
     (pair,) = [json.loads(line) for line in (out / "pairs.jsonl").read_text().splitlines()]
     boxes, iou = np.load(out / "regions" / "boxes.npy"), np.load(out / "regions" / "iou.npy")
     samples = [json.loads(line) for path in (out / "samples").glob("*.jsonl") for line in path.read_text().splitlines()]
+    found = {}
     for frame in ("target", "destination"):
         start, stop = pair[f"{frame}_regions"]
-        own = own_detections(trained / "detector.pth", out / pair["images"][frame], 160, 0.05)
-        for box in own:  # every confident detection of the weights is a region of the build, to a pixel
+        own, scores = own_detections(trained / "detector.pth", out / pair["images"][frame], manifest["detector"])
+        for box in own[scores >= 0.05]:  # every confident detection of the weights is a region, to a pixel
             assert np.abs(boxes[start:stop] - box).max(axis=1).min() <= 1.0, (frame, box)
-        found = best_iou(own, pair[f"{frame}_box"])
-        assert found >= 0.5, f"the trained weights miss the {frame} (best IoU {found:.2f}): training is broken"
-        if found >= 0.75:
+        found[frame] = best_iou(own, pair[f"{frame}_box"])
+        assert found[frame] >= 0.5, f"the trained weights miss the {frame} ({found[frame]:.2f}): training is broken"
+        if found[frame] >= 0.75:  # clear of the positive threshold either way: the build must agree
             assert iou[start:stop].max() >= 0.7 and manifest["recall_at_positive_iou"][frame] == 1.0
-            assert any(s[f"{frame}_iou"] >= 0.7 and s[f"y_{frame[:4]}"] == 1 for s in samples), frame
+        elif found[frame] <= 0.65:
+            assert iou[start:stop].max() < 0.7 and manifest["recall_at_positive_iou"][frame] == 0.0
+    if min(found.values()) >= 0.75:  # a positive sample: both regions at IoU >= 0.7
+        assert any(s["y_targ"] == 1 and s["y_dest"] == 1 for s in samples)
+    print(f"best IoU of the weights' own detections: {found}")
     recall = manifest["recall_at_positive_iou"]
     assert (f"ground truth found at IoU >= positive threshold: target {100 * recall['target']:.1f}%, "
             f"destination {100 * recall['destination']:.1f}%") in printed
