@@ -83,8 +83,52 @@ def load_region_arrays(root: Path) -> dict[str, np.ndarray]:
 
 
 def split_instructions(root: Path, split: str = "train") -> list[str]:
-    """Instruction texts of one split (the tokenizer is trained on the train split's)."""
+    """Instruction texts of one split of a build or an export (the tokenizer is trained on the train split's)."""
+    if is_export(root):
+        from alfredfc.export.reader import export_instructions
+
+        return export_instructions(root, split)
     return [s["instruction"] for s in read_jsonl(Path(root) / "samples" / f"{split}.jsonl", SAMPLE_KEYS)]
+
+
+def is_export(root: Path) -> bool:
+    """Whether ``root`` is an ``alfredfc export`` folder (Parquet + card) rather than a build."""
+    from alfredfc.export.layout import EXPORT_JSON
+
+    return (Path(root) / EXPORT_JSON).is_file()
+
+
+def open_split(root: Path, split: str, context_regions: int) -> Dataset:
+    """One split of a build (``FetchCarryDataset``) or of an export (``ExportDataset``, same items)."""
+    if is_export(root):
+        from alfredfc.export.reader import ExportDataset
+
+        return ExportDataset(root, split, context_regions)
+    return FetchCarryDataset(root, split, context_regions)
+
+
+def identity_file(root: Path) -> Path:
+    """The file whose sha256 identifies a dataset for a training run: the build's manifest or the export's."""
+    from alfredfc.export.layout import EXPORT_JSON
+
+    return Path(root) / (EXPORT_JSON if is_export(root) else "manifest.json")
+
+
+def region_arrays(arrays: dict[str, np.ndarray], rows: np.ndarray, pad_to: int) -> RegionArrays:
+    """Rows of the ``features``/``geometry`` arrays as float32, zero-padded to ``pad_to`` (mask False there)."""
+    features = np.zeros((pad_to, arrays["features"].shape[1]), np.float32)
+    geometry = np.zeros((pad_to, 7), np.float32)
+    mask = np.zeros(pad_to, bool)
+    features[: len(rows)] = arrays["features"][rows]
+    geometry[: len(rows)] = arrays["geometry"][rows]
+    mask[: len(rows)] = True
+    return RegionArrays(features, geometry, mask)
+
+
+def frame_context(arrays: dict[str, np.ndarray], frame_range, context_regions: int) -> RegionArrays:
+    """The first ``context_regions`` regions (highest score first) of a frame's ``[start, stop)`` rows, padded."""
+    start, stop = frame_range
+    return region_arrays(arrays, np.arange(start, min(stop, start + context_regions)), context_regions)
 
 
 class FetchCarryDataset(Dataset):
@@ -112,29 +156,16 @@ class FetchCarryDataset(Dataset):
     def __len__(self) -> int:
         return len(self.samples)
 
-    def regions(self, rows: np.ndarray, pad_to: int) -> RegionArrays:
-        features = np.zeros((pad_to, self.arrays["features"].shape[1]), np.float32)
-        geometry = np.zeros((pad_to, 7), np.float32)
-        mask = np.zeros(pad_to, bool)
-        features[: len(rows)] = self.arrays["features"][rows]
-        geometry[: len(rows)] = self.arrays["geometry"][rows]
-        mask[: len(rows)] = True
-        return RegionArrays(features, geometry, mask)
-
-    def frame_context(self, frame_range) -> RegionArrays:
-        start, stop = frame_range
-        return self.regions(np.arange(start, min(stop, start + self.context_regions)), self.context_regions)
-
     def __getitem__(self, index: int) -> FetchCarryItem:
         sample = self.samples[index]
         pair = self.pairs[sample["episode"]]
         return FetchCarryItem(
             sample_id=sample["sample_id"],
             instruction=sample["instruction"],
-            target=self.regions(np.array([sample["target_region"]]), 1),
-            destination=self.regions(np.array([sample["destination_region"]]), 1),
-            target_context=self.frame_context(pair["target_regions"]),
-            destination_context=self.frame_context(pair["destination_regions"]),
+            target=region_arrays(self.arrays, np.array([sample["target_region"]]), 1),
+            destination=region_arrays(self.arrays, np.array([sample["destination_region"]]), 1),
+            target_context=frame_context(self.arrays, pair["target_regions"], self.context_regions),
+            destination_context=frame_context(self.arrays, pair["destination_regions"], self.context_regions),
             y_targ=int(sample["y_targ"]),
             y_dest=int(sample["y_dest"]),
             y=int(sample["y"]),

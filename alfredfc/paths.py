@@ -18,3 +18,5 @@ def _shipped(name: str) -> Path:
 RECIPES_DIR = _shipped("recipes")
 MANIFESTS_DIR = _shipped("manifests")
 DEFAULT_RECIPE = RECIPES_DIR / "alfred-fc.toml"
+DATASHEET = PACKAGE_DIR.parent / "DATASHEET.md"  # the export's dataset card is made of it (a checkout's file)
+ALFRED_LICENSE = PACKAGE_DIR / "export" / "LICENSE-ALFRED"  # ALFRED's MIT notice, carried by every export

@@ -29,7 +29,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from alfredfc.data import FetchCarryDataset, collate, split_instructions
+from alfredfc.data import collate, identity_file, open_split, split_instructions
 from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters
 from alfredfc.model.tokenizer import encode, load_tokenizer, prepare_vocabulary, sha256_of
 from alfredfc.paths import RECIPES_DIR
@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("data", type=Path, help="a built ALFRED-fc dataset (OUT/)")
+    parser.add_argument("data", type=Path, help="a built ALFRED-fc dataset (OUT/) or an export of one (alfredfc export)")
     parser.add_argument("--run-dir", type=Path, help="where checkpoints and metrics go (default: runs/<model>)")
     parser.add_argument("--model", choices=MODEL_KINDS, default="shefu")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
@@ -178,7 +178,7 @@ def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]
     recipe = config.recipe
     stored_path = seed_dir / "config.json"
     data = Path(config.data)
-    manifest = data / "manifest.json"
+    manifest = identity_file(data)
     identity = {
         "kind": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels, "recipe": recipe,
         "data": str(data.resolve()), "manifest_sha256": sha256_of(manifest) if manifest.is_file() else None,
@@ -239,10 +239,10 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
     parameters = count_parameters(model)
     optimizer = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], betas=(train_cfg["beta1"], train_cfg["beta2"]))
     K = model_config.context_regions
-    train_set = FetchCarryDataset(config.data, "train", K)
+    train_set = open_split(config.data, "train", K)
     if config.shuffle_labels:
         train_set = ShuffledLabels(train_set, config.seed)
-    val_set = FetchCarryDataset(config.data, "val", K)
+    val_set = open_split(config.data, "val", K)
     step, history = 0, []
     last_path = seed_dir / "last.pt"
     if last_path.is_file():
@@ -291,7 +291,7 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
         return None
     best_entry = max(history, key=lambda h: h["val_accuracy"])  # first of equal maxima = the saved best.pt
     model.load_state_dict(torch.load(seed_dir / "best.pt", weights_only=True, map_location=device))
-    test = evaluate(model, FetchCarryDataset(config.data, "test", K), tokenizer, device,
+    test = evaluate(model, open_split(config.data, "test", K), tokenizer, device,
                     train_cfg["eval_batch_size"])
     metrics = {"model": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels,
                "parameters": parameters, "best_step": best_entry["step"], "val_accuracy": best_entry["val_accuracy"],

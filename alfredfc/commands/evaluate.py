@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from alfredfc.data import FetchCarryDataset
+    from alfredfc.data import open_split
     from alfredfc.train import evaluate, load_trained, mean_std, seed_dirs
 
     device = torch.device(args.device)
@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
     for seed_dir in seed_dirs(args.run_dir):
         model, tokenizer, stored = load_trained(seed_dir, device)
         data = args.data or Path(stored["data"])
-        result = evaluate(model, FetchCarryDataset(data, args.split, model.config.context_regions), tokenizer, device)
+        result = evaluate(model, open_split(data, args.split, model.config.context_regions), tokenizer, device)
         accuracies.append(result["accuracy"])
         print(f"{seed_dir}: {args.split} accuracy {100 * result['accuracy']:.1f} % on {result['samples']} samples")
     mean, std = mean_std(accuracies)

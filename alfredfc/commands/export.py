@@ -1,0 +1,45 @@
+"""Export a finished build as Parquet + a dataset card, the layout the Hugging Face Hub and `datasets` load without
+a script (needs the `hub` extra: pip install "alfredfc[hub]")."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("out", type=Path, help="a finished alfredfc output folder")
+    parser.add_argument("--to", type=Path, required=True, metavar="DIR", help="the export folder (new or empty)")
+    parser.add_argument("--context-regions", type=int, default=None, metavar="K",
+                        help="context regions per frame in each row (default: model.context_regions of the "
+                             "training recipe, recipes/shefu.toml)")
+    parser.add_argument("--shard-rows", type=int, default=2000, help="rows per Parquet file (default: %(default)s)")
+    parser.add_argument("--row-group-rows", type=int, default=64,
+                        help="rows per Parquet row group, the rows held in memory at once (default: %(default)s)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        from alfredfc.export.writer import ExportError, ExportRequest, export_dataset
+    except ImportError as error:
+        print(f"alfredfc export: error: {error.name} is missing: pip install \"alfredfc[hub]\"", file=sys.stderr)
+        return 1
+    context_regions = args.context_regions
+    if context_regions is None:
+        from alfredfc.recipe import load_recipe
+        from alfredfc.train import DEFAULT_TRAIN_RECIPE
+
+        context_regions = load_recipe(DEFAULT_TRAIN_RECIPE)["model"]["context_regions"]
+    request = ExportRequest(args.out, args.to, context_regions, args.shard_rows, args.row_group_rows,
+                            progress=not args.no_progress)
+    try:
+        summary = export_dataset(request)
+    except ExportError as error:
+        print(f"alfredfc export: error: {error}", file=sys.stderr)
+        return 1
+    rows = " / ".join(f"{split} {count}" for split, count in summary.rows.items())
+    print(f"exported {args.out} to {summary.to}: rows {rows}, {summary.files} files, "
+          f"{summary.bytes / 2**20:.1f} MiB")
+    return 0
