@@ -47,7 +47,7 @@ def _type_ok(value, expected) -> bool:
     return isinstance(value, expected)
 
 
-def _schema(where: str, row, fields: dict) -> list[str]:
+def check_schema(where: str, row, fields: dict) -> list[str]:
     if not isinstance(row, dict):
         return [f"{where}: not a JSON object"]
     problems = [f"{where}: missing field {name!r}" for name in fields if name not in row]
@@ -57,12 +57,13 @@ def _schema(where: str, row, fields: dict) -> list[str]:
     return problems
 
 
-def check_files(out: Path, manifest: dict) -> list[str]:
-    """Every file the manifest lists exists with its sha256; no file is there that it does not list."""
+def check_files(out: Path, manifest: dict, present: dict[str, str] | None = None) -> list[str]:
+    """Every file the manifest lists exists with its sha256; no file is there that it does not list.
+    ``present`` (relative path -> sha256) defaults to every file of a build."""
     listed = manifest.get("files")
     if not isinstance(listed, dict):
         return ["manifest.json: 'files' is missing or not an object"]
-    present = file_checksums(out)
+    present = file_checksums(out) if present is None else present
     problems = []
     for relative, digest in sorted(listed.items()):
         if relative not in present:
@@ -131,7 +132,7 @@ def check_pairs(out: Path, pairs: list[dict], arrays: dict[str, np.ndarray]) -> 
     rows = len(arrays["pair_index"]) if "pair_index" in arrays else None
     for line, pair in enumerate(pairs, start=1):
         where = f"pairs.jsonl:{line}"
-        found = _schema(where, pair, PAIR_FIELDS)
+        found = check_schema(where, pair, PAIR_FIELDS)
         problems += found
         if found:
             continue
@@ -200,7 +201,7 @@ def check_samples(contents_pairs: list[dict], samples: dict[str, list[dict]], ar
     for split in SPLITS:
         for line, row in enumerate(samples[split], start=1):
             where = f"samples/{split}.jsonl:{line}"
-            found = _schema(where, row, SAMPLE_FIELDS)
+            found = check_schema(where, row, SAMPLE_FIELDS)
             problems += found
             if found:
                 continue
@@ -216,37 +217,46 @@ def check_samples(contents_pairs: list[dict], samples: dict[str, list[dict]], ar
 
 
 def _check_sample(where: str, split: str, row: dict, by_episode: dict, iou, config: SampleConfig) -> list[str]:
-    problems = []
-    if row["split"] != split:
-        problems.append(f"{where}: split {row['split']!r} in the {split} file")
     pair, source = by_episode.get(row["episode"]), by_episode.get(row["instruction_episode"])
     if pair is None or source is None:
-        return problems + [f"{where}: episode or instruction_episode not in pairs.jsonl"]
-    expected_id = sample_id(row["episode"], row["repeat_idx"], row["instruction_episode"], row["target_region"],
-                            row["destination_region"], row["negative_kind"])
-    if row["sample_id"] != expected_id:
-        problems.append(f"{where}: sample_id {row['sample_id']} does not match its content ({expected_id})")
+        return check_sample_row(where, split, row) + [f"{where}: episode or instruction_episode not in pairs.jsonl"]
     texts = {i.get("repeat_idx"): i.get("text") for i in source["instructions"] if isinstance(i, dict)}
+    problems = []
     if texts.get(row["repeat_idx"]) != row["instruction"]:
         problems.append(f"{where}: instruction is not repeat_idx {row['repeat_idx']} of {row['instruction_episode']}")
-    labels = {}
+    in_range = True
     for frame in ("target", "destination"):
         region, span = row[f"{frame}_region"], pair[f"{frame}_regions"]
         if not (_range_ok(span) and span[0] <= region < span[1]):
             problems.append(f"{where}: {frame}_region {region} is outside the pair's {frame} rows {span}")
-            continue
-        if iou is not None and abs(float(iou[region]) - row[f"{frame}_iou"]) > IOU_TOLERANCE:
+            in_range = False
+        elif iou is not None and abs(float(iou[region]) - row[f"{frame}_iou"]) > IOU_TOLERANCE:
             problems.append(f"{where}: {frame}_iou {row[f'{frame}_iou']} but regions/iou.npy row {region} has "
                             f"{float(iou[region]):.6f}")
-        labels[frame] = int(region_labels(np.array([row[f"{frame}_iou"]]), config.positive_iou,
-                                          config.negative_iou)[0])
-    if len(labels) == 2:
+    return check_sample_row(where, split, row, config if in_range else None, pair, source) + problems
+
+
+def check_sample_row(where: str, split: str, row: dict, config: SampleConfig | None = None, pair: dict | None = None,
+                     source: dict | None = None) -> list[str]:
+    """What a schema-valid sample line says of itself: its split, its content-derived id and, with ``config``,
+    labels that fit its IoUs and negative kind (an export checks its rows with this too)."""
+    problems = []
+    if row["split"] != split:
+        problems.append(f"{where}: split {row['split']!r} in the {split} file")
+    expected_id = sample_id(row["episode"], row["repeat_idx"], row["instruction_episode"], row["target_region"],
+                            row["destination_region"], row["negative_kind"])
+    if row["sample_id"] != expected_id:
+        problems.append(f"{where}: sample_id {row['sample_id']} does not match its content ({expected_id})")
+    if config is not None:
+        labels = {frame: int(region_labels(np.array([row[f"{frame}_iou"]]), config.positive_iou,
+                                           config.negative_iou)[0]) for frame in ("target", "destination")}
         problems += _check_labels(where, row, labels, pair, source)
     return problems
 
 
-def _check_labels(where: str, row: dict, labels: dict[str, int], pair: dict, source: dict) -> list[str]:
-    """What each negative_kind means (see alfredfc.build.samples) against the labels the IoUs give."""
+def _check_labels(where: str, row: dict, labels: dict[str, int], pair: dict | None, source: dict | None) -> list[str]:
+    """What each negative_kind means (see alfredfc.build.samples) against the labels the IoUs give; the types of a
+    swapped instruction's episode are checked when its pair and ``source`` pair are given."""
     kind, own_instruction = row["negative_kind"], row["instruction_episode"] == row["episode"]
     region_pair = (labels["target"], labels["destination"])
     if kind in ("none", "instruction"):
@@ -264,7 +274,7 @@ def _check_labels(where: str, row: dict, labels: dict[str, int], pair: dict, sou
                         f"a {kind!r} sample with IoUs {row['target_iou']:.3f}, {row['destination_iou']:.3f}")
     if own_instruction != (kind in ("none", "region")):
         problems.append(f"{where}: a {kind!r} sample with instruction_episode {row['instruction_episode']}")
-    if not own_instruction and (source["object_type"] == pair["object_type"]
+    if not own_instruction and pair is not None and (source["object_type"] == pair["object_type"]
                                 or source["receptacle_type"] == pair["receptacle_type"]):
         problems.append(f"{where}: the swapped instruction's episode shares the object or receptacle type")
     return problems
