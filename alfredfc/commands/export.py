@@ -21,11 +21,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from alfredfc.export.layout import require_hub
+
     try:
-        from alfredfc.export.writer import ExportError, ExportRequest, export_dataset
+        require_hub()
     except ImportError as error:
-        print(f"alfredfc export: error: {error.name} is missing: pip install \"alfredfc[hub]\"", file=sys.stderr)
+        print(f"alfredfc export: error: {error}", file=sys.stderr)
         return 1
+    from alfredfc.export.writer import ExportError, ExportRequest, export_dataset
+
     context_regions = args.context_regions
     if context_regions is None:
         from alfredfc.recipe import load_recipe

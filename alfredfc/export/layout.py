@@ -41,3 +41,13 @@ def read_export(root: Path) -> dict:
     if not isinstance(meta, dict) or meta.get("format") != EXPORT_FORMAT:
         raise ValueError(f"{path}: 'format' is not {EXPORT_FORMAT!r}")
     return meta
+
+
+def require_hub() -> None:
+    """Raise a clear ImportError when the ``hub`` extra (datasets, pyarrow) that exports need is missing."""
+    try:
+        import datasets  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError as error:
+        raise ImportError(f"{error.name} is not installed; exports need the hub extra: "
+                          "pip install \"alfredfc[hub]\"") from None

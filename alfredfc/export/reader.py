@@ -14,7 +14,7 @@ import numpy as np
 from torch.utils.data import Dataset
 
 from alfredfc.data import SPLITS, DatasetError, FetchCarryItem, RegionArrays
-from alfredfc.export.layout import read_export
+from alfredfc.export.layout import read_export, require_hub
 from alfredfc.export.schema import CONTEXT_FIELDS, FRAMES, context_column, region_column, to_numpy
 from alfredfc.inspect.validate import SAMPLE_FIELDS
 
@@ -52,6 +52,7 @@ def export_instructions(root: Path, split: str = "train") -> list[str]:
 
 class ExportDataset(Dataset):
     def __init__(self, root: Path, split: str, context_regions: int):
+        require_hub()
         self.root = Path(root)
         self.context_regions = context_regions
         exported = read_export(self.root)["context_regions"]

@@ -13,12 +13,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.build.samples import SampleConfig
 from alfredfc.build.write import file_checksums
-from alfredfc.export.layout import CARD, EXPORT_JSON, read_export, split_pattern
+from alfredfc.export.layout import CARD, EXPORT_JSON, read_export, require_hub, split_pattern
 from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,
                                     region_column, to_numpy)
 from alfredfc.inspect.contents import SPLITS
@@ -33,6 +32,7 @@ BATCH_ROWS = 64
 def validate_export(root: Path) -> list[str]:
     """Every problem found in the export at ``root``; an empty list means it is sound."""
     root = Path(root)
+    require_hub()
     try:
         meta = read_export(root)
     except ValueError as error:
@@ -60,6 +60,8 @@ def validate_export(root: Path) -> list[str]:
 
 def check_card(root: Path, meta: dict) -> list[str]:
     """The card's YAML header declares the MIT licence, each split's pattern and its row count."""
+    import yaml
+
     try:
         text = (root / CARD).read_text(encoding="utf-8")
         header = yaml.safe_load(text.split("---\n")[1]) if text.startswith("---\n") else None
