@@ -40,6 +40,13 @@ def test_bench_build_reports_each_size():
     assert "s/pair" in lines[-1] and "peak RSS" in lines[-1] and "non-detect share" in lines[-1]
 
 
+def test_bench_export_reports_each_size(tmp_path):
+    pytest.importorskip("datasets")
+    lines = run_bench("bench_export.py", "--episodes", "4", "6", "--work-dir", str(tmp_path))
+    assert [line.split(":")[0] for line in lines[-3:-1]] == ["4 episodes", "6 episodes"]
+    assert "peak RSS" in lines[-1] and "x the rows" in lines[-1]
+
+
 @pytest.mark.parametrize("name, args", [
     ("bench_train.py", ("--steps", "1")),
     ("bench_mask.py", ("--episodes", "2")),
