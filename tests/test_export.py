@@ -54,8 +54,9 @@ def test_export_layout_is_sharded_and_listed(exported, built_dataset):
     assert all(pq.ParquetFile(f).metadata.num_row_groups == 4 for f in files["train"][:2])  # 25 rows, groups of 8
 
 
-def assert_rows_equal_build(rows, build: Path, split: str, features_dtype: str):
-    """Every field of every row against the sample lines, regions/ arrays, images and FetchCarryDataset."""
+def assert_rows_equal_build(rows, build: Path, split: str, features_dtype: str | None):
+    """Every field of every row against the sample lines, regions/ arrays, images and FetchCarryDataset; with
+    ``features_dtype`` None the values only (datasets' numpy format gives float16 columns as float32)."""
     samples = read_jsonl(build / "samples" / f"{split}.jsonl")
     pairs = {p["episode"]: p for p in read_jsonl(build / "pairs.jsonl")}
     loader = FetchCarryDataset(build, split, K)
@@ -67,8 +68,10 @@ def assert_rows_equal_build(rows, build: Path, split: str, features_dtype: str):
         for frame in FRAMES:
             for name in REGION_ARRAYS:
                 value, expected = np.asarray(row[region_column(frame, name)]), arrays[name][sample[f"{frame}_region"]]
-                assert value.dtype == expected.dtype and np.array_equal(value, expected), (index, frame, name)
-            assert np.asarray(row[region_column(frame, "features")]).dtype == np.dtype(features_dtype)
+                assert np.array_equal(value, expected), (index, frame, name)
+                assert features_dtype is None or value.dtype == expected.dtype, (index, frame, name)
+            if features_dtype is not None:
+                assert np.asarray(row[region_column(frame, "features")]).dtype == np.dtype(features_dtype)
             context = getattr(item, f"{frame}_context")
             for name in CONTEXT_FIELDS:
                 assert np.array_equal(np.asarray(row[context_column(frame, name)]), getattr(context, name))
@@ -98,18 +101,23 @@ def test_load_dataset_on_the_folder_reads_the_card(exported, built_dataset, tmp_
 
 
 def test_pandas_reads_the_same_files(exported, built_dataset):
-    import pandas as pd
-
     manifest = read_manifest(built_dataset)
     for split in SPLITS:
-        frame = pd.concat([pd.read_parquet(f) for f in data_files(exported)[split]], ignore_index=True)
-        columns = {name: frame[name].to_numpy() for name in frame.columns}  # numpy scalars keep their dtype
-        rows = [{name: values[i] for name, values in columns.items()} for i in range(len(frame))]
-        for row in rows:  # nested lists arrive as object arrays of arrays
-            for name, value in row.items():
-                if isinstance(value, np.ndarray) and value.dtype == object:
-                    row[name] = np.stack(value)
-        assert_rows_equal_build(rows, built_dataset, split, manifest["features_dtype"])
+        assert_rows_equal_build(pandas_rows(data_files(exported)[split]), built_dataset, split,
+                                manifest["features_dtype"])
+
+
+def pandas_rows(files: list[str]) -> list[dict]:
+    import pandas as pd
+
+    frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+    columns = {name: frame[name].to_numpy() for name in frame.columns}  # numpy scalars keep their dtype
+    rows = [{name: values[i] for name, values in columns.items()} for i in range(len(frame))]
+    for row in rows:  # nested lists arrive as object arrays of arrays
+        for name, value in row.items():
+            if isinstance(value, np.ndarray) and value.dtype == object:
+                row[name] = np.stack(value)
+    return rows
 
 
 def test_card_declares_the_build(exported, built_dataset):
@@ -200,3 +208,26 @@ def test_export_is_deterministic(built_dataset, exported, tmp_path):
     assert main(["export", str(built_dataset), "--to", str(again), "--shard-rows", str(SHARD_ROWS),
                  "--row-group-rows", "8", "--no-progress"]) == 0
     assert (again / "export.json").read_bytes() == (exported / "export.json").read_bytes()
+
+
+def test_a_float16_build_exports_float16_features(built_dataset, tmp_path):
+    """The features keep the build's dtype: a copy of the build re-stored as float16 (its manifest updated)."""
+    from alfredfc.build.write import file_checksums, write_json_atomic, write_npy_atomic
+
+    half = tmp_path / "half"
+    shutil.copytree(built_dataset, half)
+    write_npy_atomic(half / "regions" / "features.npy", np.load(half / "regions" / "features.npy").astype(np.float16))
+    manifest = read_manifest(half)
+    write_json_atomic(half / "manifest.json", {**manifest, "features_dtype": "float16", "files": file_checksums(half)})
+    assert main(["validate", str(half)]) == 0
+    to = tmp_path / "hub"
+    assert main(["export", str(half), "--to", str(to), "--no-progress"]) == 0
+    loaded = datasets.load_dataset("parquet", data_files=data_files(to), cache_dir=str(tmp_path / "cache"))
+    assert loaded["val"].features["target_context_features"].feature.feature.dtype == "float16"
+    assert str(loaded["val"].with_format("arrow")[:1].column("target_context_features").type.value_type
+               .value_type) == "halffloat"
+    raw = loaded["val"].cast_column("target_image", datasets.Image(decode=False)) \
+        .cast_column("destination_image", datasets.Image(decode=False)).with_format("numpy")
+    assert_rows_equal_build([raw[i] for i in range(len(raw))], half, "val", None)
+    assert_rows_equal_build(pandas_rows(data_files(to)["val"]), half, "val", "float16")
+    assert main(["validate", str(to)]) == 0

@@ -72,7 +72,7 @@ def export_features(features_dtype: str, context_regions: int):
 
 
 def to_arrow(values: list, arrow_type):
-    """A column of values (numpy arrays for fixed-size lists) as a pyarrow array of ``arrow_type``."""
+    """A non-empty column of values (numpy arrays for fixed-size lists) as a pyarrow array of ``arrow_type``."""
     import pyarrow as pa
 
     if not pa.types.is_fixed_size_list(arrow_type):
@@ -82,7 +82,7 @@ def to_arrow(values: list, arrow_type):
     while pa.types.is_fixed_size_list(leaf):
         sizes.append(leaf.list_size)
         leaf = leaf.value_type
-    flat = np.stack(values).astype(leaf.to_pandas_dtype(), copy=False).reshape(-1) if values else np.array([])
+    flat = np.stack(values).astype(leaf.to_pandas_dtype(), copy=False).reshape(-1)
     array = pa.array(flat, type=leaf)
     for size in reversed(sizes):
         array = pa.FixedSizeListArray.from_arrays(array, size)

@@ -27,7 +27,7 @@ from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, expo
                                     region_column, to_arrow)
 from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, load_contents, load_region_array
 from alfredfc.inspect.validate import SAMPLE_FIELDS, check_files
-from alfredfc.paths import ALFRED_LICENSE
+from alfredfc.paths import ALFRED_LICENSE, DATASHEET
 
 
 class ExportError(ValueError):
@@ -58,6 +58,9 @@ def export_dataset(request: ExportRequest) -> ExportSummary:
                         ("row_group_rows", request.row_group_rows)):
         if value < 1:
             raise ExportError(f"{name} must be at least 1, got {value}")
+    if not DATASHEET.is_file():
+        raise ExportError(f"{DATASHEET}: missing; the dataset card is made of alfredfc's datasheet, which a checkout "
+                          "of alfredfc has beside the package")
     if to.exists() and (not to.is_dir() or any(to.iterdir())):
         raise ExportError(f"{to}: exists and is not an empty folder; remove it or choose another --to")
     try:
