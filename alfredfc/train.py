@@ -193,8 +193,7 @@ def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]
         tokenizer = load_tokenizer(seed_dir / "vocab.txt", recipe["model"]["max_tokens"],
                                    recipe["tokenizer"]["lowercase"], stored["vocab_sha256"])
         return stored, tokenizer
-    given = recipe["tokenizer"]["vocab"]
-    vocab_path = prepare_vocabulary(seed_dir, split_instructions(data, "train"), Path(given) if given else None,
+    vocab_path = prepare_vocabulary(seed_dir, split_instructions(data, "train"), recipe["tokenizer"]["vocab"],
                                     recipe["tokenizer"]["vocab_size"], recipe["tokenizer"]["lowercase"])
     tokenizer = load_tokenizer(vocab_path, recipe["model"]["max_tokens"], recipe["tokenizer"]["lowercase"])
     model_config = ModelConfig.from_dict({**recipe["model"], "kind": config.kind,

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from alfredfc.model import ModelConfig, build_model
-from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary
+from alfredfc.model.tokenizer import BERT_VOCAB, load_tokenizer, prepare_vocabulary
 from alfredfc.rank import Frame, rank_scene
 
 
@@ -23,7 +23,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     instruction = "move the soap from the shelves to the metal rack"
-    tokenizer = load_tokenizer(prepare_vocabulary(__import__("pathlib").Path(args.work_dir), [instruction], None, 30522), 40)
+    tokenizer = load_tokenizer(prepare_vocabulary(__import__("pathlib").Path(args.work_dir), [instruction], BERT_VOCAB, 30522), 40)
     rng = np.random.default_rng(0)
     frames = [Frame(rng.normal(size=(k, 1024)).astype(np.float32), rng.random((k, 7)).astype(np.float32))
               for k in (args.m, args.n)]

@@ -71,15 +71,33 @@ def test_max_pool_pairs_ignores_padding_and_halves_length():
     assert max_pool_width(torch.arange(8.0).view(1, 1, 8)).tolist() == [[[1.0, 3.0, 5.0, 7.0]]]
 
 
-def test_funnel_pools_between_layers_keeping_cls_and_slots():
-    config = ModelConfig(**{**TINY, "layers": 3, "heads": 8})
-    model = build_model(config)
+def hidden_shapes(model) -> list:
+    """(input shape, valid positions) of every encoder layer in one forward pass of ``sample_batch()``."""
     seen = []
     for layer in model.body.encoder.layers:
         layer.register_forward_hook(lambda m, a, k, out: seen.append((tuple(a[0].shape), int((~k["src_key_padding_mask"]).sum()))),
                                     with_kwargs=True)
     batch = sample_batch()
     model(batch.text, torch.tensor([0, 1, 0]), batch.target, batch.target_context)
+    return seen
+
+
+def test_default_funnel_halves_h_exactly_by_the_width():
+    """The paper's H^(l) = floor(H^(l-1) / 2) and A^(l) = floor(A^(l-1) / 2): same positions, half the width."""
+    config = ModelConfig(**{**TINY, "layers": 3, "heads": 8})
+    shapes = [shape for shape, _ in hidden_shapes(build_model(config))]
+    assert shapes == [(3, 14, 32), (3, 14, 16), (3, 14, 8)]
+    assert [config.layer_heads(layer) for layer in range(3)] == [8, 4, 2]
+    sizes = [n * width for _, n, width in shapes]
+    assert all(after == before // 2 for before, after in zip(sizes, sizes[1:]))
+    sequence = ModelConfig(**{**TINY, "heads": 8, "pool_sequence": True, "pool_width": False})
+    assert [shape for shape, _ in hidden_shapes(build_model(sequence))] == [(3, 14, 32), (3, 9, 32)]
+    assert sequence.layer_heads(1) == 4  # heads halve whichever axis the funnel pools
+
+
+def test_h4_funnel_option_pools_sequence_and_width_keeping_cls_and_slots():
+    config = ModelConfig(**{**TINY, "layers": 3, "heads": 8, "pool_sequence": True})
+    seen = hidden_shapes(build_model(config))
     # tokens 7 + 2 slots + 5 regions = 14 -> [CLS] + ceil(6/2) + 2 + ceil(5/2) = 9 -> 1 + 2 + 2 + 2 = 7
     assert [shape for shape, _ in seen] == [(3, 14, 32), (3, 9, 16), (3, 7, 8)]
     # valid positions: row lengths 7/4/5 tokens, 5/3/1 regions -> pooled masks follow the padding
@@ -118,3 +136,5 @@ def test_paper_setting_has_about_33m_parameters():
     print(f"trainable parameters at the paper's setting: {counts}")
     # 30522 x 768 WordPiece embeddings (23.4M) + layer 1 at 768 (7.1M) + layer 2 at 384 (1.8M) + 3 region FCs (2.4M)
     assert 33_000_000 < counts["shefu"] < 36_000_000
+    # a second layer kept at 768 (a sequence-only funnel) would be far from the paper's "approximately 33 M"
+    assert count_parameters(build_model(ModelConfig(pool_sequence=True, pool_width=False))) > 39_000_000

@@ -10,7 +10,7 @@ import torch
 
 from alfredfc.cli import main
 from alfredfc.model import ModelConfig, Regions, build_model
-from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary
+from alfredfc.model.tokenizer import TRAIN_SPLIT_VOCAB, load_tokenizer, prepare_vocabulary
 from alfredfc.rank import Frame, rank_scene
 from test_data import write_tiny_dataset
 
@@ -20,7 +20,7 @@ TINY = dict(max_tokens=12, hidden=32, heads=4, context_regions=3, region_dim=16,
 @pytest.fixture(scope="module")
 def tokenizer(tmp_path_factory):
     vocab = prepare_vocabulary(tmp_path_factory.mktemp("vocab"), ["put the mug on the table", "move a book"],
-                               None, 200)
+                               TRAIN_SPLIT_VOCAB, 200)
     return load_tokenizer(vocab, 12)
 
 

@@ -57,11 +57,12 @@ def test_balanced_and_full_size():
     assert [s.sample_id for s in samples] == sorted(s.sample_id for s in samples)
 
 
-def test_labels_follow_thresholds_and_kinds():
-    pairs = make_pool(60)
+def check_labels(pairs, samples, config: SampleConfig):
+    """Every sample's labels against its IoUs, kind and types under ``config``; the per-kind counts."""
     by_episode = {p.episode: p for p in pairs}
     ious = _iou_lookup(pairs)
-    for s in _make(pairs, 300):
+    seen = Counter()
+    for s in samples:
         assert s.target_iou == pytest.approx(ious[s.target_region])
         assert s.destination_iou == pytest.approx(ious[s.destination_region])
         for iou in (s.target_iou, s.destination_iou):
@@ -69,21 +70,47 @@ def test_labels_follow_thresholds_and_kinds():
         assert s.y == (s.y_targ and s.y_dest)
         image_pair = by_episode[s.episode]
         assert s.target_region in image_pair.target_rows and s.destination_region in image_pair.destination_rows
-        if s.negative_kind in ("none", "region"):
-            assert s.instruction_episode == s.episode
-            assert s.y_targ == (s.target_iou >= 0.7) and s.y_dest == (s.destination_iou >= 0.7)
+        regions = (int(s.target_iou >= 0.7), int(s.destination_iou >= 0.7))
         if s.negative_kind == "none":
-            assert s.y == 1
+            assert s.instruction_episode == s.episode and s.y == 1 and regions == (1, 1)
         elif s.negative_kind == "region":
-            assert sorted((s.y_targ, s.y_dest)) == [0, 1]
+            assert s.instruction_episode == s.episode and (s.y_targ, s.y_dest) == regions
+            assert regions in config.region_sides()
         else:
-            assert s.y_targ == s.y_dest == 0
             other = by_episode[s.instruction_episode]
-            assert other.object_type != image_pair.object_type
-            assert other.receptacle_type != image_pair.receptacle_type
-            assert dict(other.instructions)[s.repeat_idx] == s.instruction
-            region_ious = sorted((s.target_iou >= 0.7, s.destination_iou >= 0.7))
-            assert region_ious == ([True, True] if s.negative_kind == "instruction" else [False, True])
+            assert dict(other.instructions)[s.repeat_idx] == s.instruction and s.y == 0
+            same = (other.object_type == image_pair.object_type, other.receptacle_type == image_pair.receptacle_type)
+            assert same != (True, True)  # the same type pair would make the sample a positive
+            if config.instruction_partners == "disjoint-types":
+                assert same == (False, False)
+            # label truth: a true region keeps its 1 where the swapped instruction names the same type
+            assert (s.y_targ, s.y_dest) == (int(regions[0] and same[0]), int(regions[1] and same[1]))
+            assert regions == (1, 1) if s.negative_kind == "instruction" else regions in config.region_sides()
+            seen["half-true"] += s.y_targ + s.y_dest > 0
+        seen[s.negative_kind, regions] += 1
+    return seen
+
+
+def test_labels_follow_thresholds_kinds_and_types():
+    """Default: region negatives replace the target (the paper's words); swapped instructions keep true labels."""
+    pairs = make_pool(60)
+    seen = check_labels(pairs, _make(pairs, 300), SampleConfig())
+    assert seen["region", (0, 1)] > 0 and seen["region", (1, 0)] == 0 and seen["both", (1, 0)] == 0
+    assert seen["half-true"] > 0  # some swapped instructions name the image pair's object or receptacle type
+
+
+def test_region_side_and_instruction_partner_options():
+    pairs = make_pool(60)
+    either = SampleConfig(region_negative="either", instruction_partners="disjoint-types")
+    seen = check_labels(pairs, _make(pairs, 300, config=either), either)
+    assert seen["region", (0, 1)] > 0 and seen["region", (1, 0)] > 0 and seen["half-true"] == 0
+    destination = SampleConfig(region_negative="destination")
+    seen = check_labels(pairs, _make(pairs, 300, config=destination), destination)
+    assert seen["region", (1, 0)] > 0 and seen["region", (0, 1)] == 0
+    with pytest.raises(ValueError, match="region_negative"):
+        SampleConfig(region_negative="receptacle")
+    with pytest.raises(ValueError, match="instruction_partners"):
+        SampleConfig(instruction_partners="anything")
 
 
 def test_negative_kinds_drawn_in_proportion():

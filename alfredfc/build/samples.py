@@ -2,14 +2,21 @@
 
 A sample is (instruction, target-frame region, destination-frame region) with labels ``y_targ``, ``y_dest`` and
 ``y = y_targ AND y_dest``. A positive takes an instruction of the pair's own episode and a positive region (IoU >=
-``positive_iou``) of each frame. A negative is made by one of three kinds, drawn at random with
+``positive_iou``) of each frame. A negative is made by one of the paper's three kinds, drawn at random with
 ``negative_kinds`` proportions:
 
-- ``region``: a region of the same frame with IoU <= ``negative_iou`` replaces the target or the destination
-  candidate (its label is 0, the other stays 1);
-- ``instruction``: a positive sample whose instruction is replaced by one of another episode whose object type AND
-  receptacle type both differ from the image pair's, so both labels are truly 0;
+- ``region``: a region of the same frame with IoU <= ``negative_iou`` replaces the candidate ``region_negative``
+  names: ``target`` (the paper's "selected as target object candidates"), ``destination``, or ``either`` (one of
+  the two at random); its label is 0, the other stays 1;
+- ``instruction``: the instruction is replaced by one of another episode (the paper's "randomly selected
+  samples"); ``instruction_partners`` says which: ``other-type-pair`` any episode whose (object type, receptacle
+  type) differs from the image pair's, ``disjoint-types`` only episodes whose object AND receptacle types both
+  differ (a narrower pool of easier negatives);
 - ``both``: the two at once.
+
+Labels stay true when the instruction is swapped (``sample_labels``): a swapped instruction that names the image
+pair's object type still names its target, so a true target region keeps y_targ = 1 (likewise the receptacle
+type and y_dest); an episode with the same type pair would make a positive, which is why it is never a partner.
 
 Regions with IoU between the thresholds are never used. Samples are spread evenly over instructions: the
 instructions of the split are visited in rounds (reshuffled every round), and each visit makes one sample that
@@ -32,6 +39,8 @@ from alfredfc.build.label import POSITIVE, region_labels
 from alfredfc.recipe import section_values
 
 NEGATIVE_KINDS = ("region", "instruction", "both")
+REGION_NEGATIVE_SIDES = ("target", "destination", "either")
+INSTRUCTION_PARTNERS = ("other-type-pair", "disjoint-types")
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,6 +102,8 @@ class SampleConfig:
     )
     max_positives_per_instruction: int = 4  # distinct positive region pairs one instruction may be used with
     balance_ratio: float = 1.0  # negatives per positive
+    region_negative: str = "target"  # which candidate a region negative replaces (REGION_NEGATIVE_SIDES)
+    instruction_partners: str = "other-type-pair"  # episodes a swapped instruction may come from
 
     def __post_init__(self) -> None:
         if not 0 <= self.negative_iou < self.positive_iou <= 1:
@@ -106,6 +117,21 @@ class SampleConfig:
                              f"{dict(self.negative_kinds)}")
         if self.max_positives_per_instruction < 1 or self.balance_ratio <= 0:
             raise ValueError("max_positives_per_instruction must be >= 1 and balance_ratio > 0")
+        if self.region_negative not in REGION_NEGATIVE_SIDES:
+            raise ValueError(f"region_negative {self.region_negative!r} is not one of {', '.join(REGION_NEGATIVE_SIDES)}")
+        if self.instruction_partners not in INSTRUCTION_PARTNERS:
+            raise ValueError(f"instruction_partners {self.instruction_partners!r} is not one of "
+                             f"{', '.join(INSTRUCTION_PARTNERS)}")
+
+    def region_sides(self) -> tuple[tuple[int, int], ...]:
+        """The (target, destination) region labels a region or both negative may have."""
+        return {"target": ((0, 1),), "destination": ((1, 0),), "either": ((0, 1), (1, 0))}[self.region_negative]
+
+    def partners(self, image_types: tuple[str, str], instruction_types: tuple[str, str]) -> bool:
+        """Whether an instruction of an episode of ``instruction_types`` may be swapped onto ``image_types``."""
+        if self.instruction_partners == "disjoint-types":
+            return image_types[0] != instruction_types[0] and image_types[1] != instruction_types[1]
+        return image_types != instruction_types
 
     @classmethod
     def from_recipe(cls, section: Mapping) -> SampleConfig:
@@ -121,6 +147,14 @@ def sample_id(episode: str, repeat_idx: int, instruction_episode: str, target_re
     """16 hex chars of sha1 over what makes a sample; independent of the split it lands in."""
     key = f"{episode}|{repeat_idx}|{instruction_episode}|{target_region}|{destination_region}|{negative_kind}"
     return hashlib.sha1(key.encode("utf-8")).hexdigest()[:16]
+
+
+def sample_labels(regions: tuple[int, int], image_types: tuple[str, str],
+                  instruction_types: tuple[str, str]) -> tuple[int, int]:
+    """(y_targ, y_dest) of a sample: its region labels, each kept only where the instruction's episode has the same
+    type on that side as the image pair's (object type for the target, receptacle type for the destination)."""
+    return (int(regions[0] and image_types[0] == instruction_types[0]),
+            int(regions[1] and image_types[1] == instruction_types[1]))
 
 
 def sample_quotas(size: int, balance_ratio: float) -> tuple[int, int]:
@@ -146,7 +180,7 @@ def make_samples(pairs: Sequence[PairCandidates], split: str, size: int, config:
     frames = [_LabelledPair(pair, config) for pair in sorted(pairs, key=lambda p: (p.episode, p.pair_index))]
     slots = [(frame, repeat_idx, text) for frame in frames for repeat_idx, text in frame.pair.instructions]
     want_pos, want_neg = sample_quotas(size, config.balance_ratio)
-    partners = _instruction_partners(frames)
+    partners = _instruction_partners(frames, config)
     kinds = [kind for kind in NEGATIVE_KINDS if config.negative_kinds.get(kind, 0) > 0]
     weights = np.array([config.negative_kinds[kind] for kind in kinds], dtype=np.float64)
     weights /= weights.sum()
@@ -173,7 +207,8 @@ def make_samples(pairs: Sequence[PairCandidates], split: str, size: int, config:
                 if label == "pos":
                     sample = _positive(frame, repeat_idx, text, split, used, rng)
                 else:
-                    sample = _any_negative(kinds, weights, frame, repeat_idx, text, split, partners, used, rng)
+                    sample = _any_negative(kinds, weights, frame, repeat_idx, text, split, partners,
+                                           config.region_sides(), used, rng)
                 if sample is not None:
                     made[label].append(sample)
                     break
@@ -205,15 +240,15 @@ class _LabelledPair:
     def has_positives(self) -> bool:
         return bool(self.regions["target", 1]) and bool(self.regions["destination", 1])
 
+    @property
+    def types(self) -> tuple[str, str]:
+        return self.pair.object_type, self.pair.receptacle_type
 
-def _instruction_partners(frames: list[_LabelledPair]) -> dict[tuple[str, str], list[_LabelledPair]]:
-    """For each (object type, receptacle type): the pairs whose object AND receptacle type both differ."""
-    type_pairs = {(f.pair.object_type, f.pair.receptacle_type) for f in frames}
+
+def _instruction_partners(frames: list[_LabelledPair], config: SampleConfig) -> dict[tuple[str, str], list[_LabelledPair]]:
+    """For each (object type, receptacle type) of an instruction: the image pairs it may be swapped onto."""
     usable = [f for f in frames if f.has_positives]
-    return {
-        (obj, rec): [f for f in usable if f.pair.object_type != obj and f.pair.receptacle_type != rec]
-        for obj, rec in type_pairs
-    }
+    return {types: [f for f in usable if config.partners(f.types, types)] for types in {f.types for f in frames}}
 
 
 def _positive(frame: _LabelledPair, repeat_idx: int, text: str, split: str, used: set,
@@ -228,31 +263,33 @@ def _positive(frame: _LabelledPair, repeat_idx: int, text: str, split: str, used
 
 
 def _any_negative(kinds: list[str], weights: np.ndarray, frame: _LabelledPair, repeat_idx: int, text: str,
-                  split: str, partners: dict, used: set, rng: np.random.Generator) -> Sample | None:
+                  split: str, partners: dict, sides: tuple, used: set, rng: np.random.Generator) -> Sample | None:
     """A negative whose kind is drawn with ``weights``; the other kinds are tried when that one is used up."""
     for k in rng.choice(len(kinds), size=len(kinds), replace=False, p=weights):
-        sample = _negative(kinds[k], frame, repeat_idx, text, split, partners, used, rng)
+        sample = _negative(kinds[k], frame, repeat_idx, text, split, partners, sides, used, rng)
         if sample is not None:
             return sample
     return None
 
 
 def _negative(kind: str, frame: _LabelledPair, repeat_idx: int, text: str, split: str,
-              partners: dict, used: set, rng: np.random.Generator) -> Sample | None:
-    """A negative of ``kind`` that uses this slot's instruction, or None when none is left."""
+              partners: dict, sides: tuple, used: set, rng: np.random.Generator) -> Sample | None:
+    """A negative of ``kind`` that uses this slot's instruction, or None when none is left.
+
+    ``sides``: the region labels a region or both negative may have (one side replaced by a clear miss; with two
+    sides, tried in random order)."""
     if kind == "region":
         images = [frame]
     else:
-        candidates = partners.get((frame.pair.object_type, frame.pair.receptacle_type), [])
+        candidates = partners.get(frame.types, [])
         images = [candidates[i] for i in rng.permutation(len(candidates))]
     for image_pair in images:
-        # (target label, destination label): an instruction negative keeps both true regions; the others swap
-        # one side, drawn at random, for a clear miss
-        label_options = [(1, 1)] if kind == "instruction" else [((0, 1), (1, 0))[i] for i in rng.permutation(2)]
+        # an instruction negative keeps both true regions; the others replace one side by a clear miss
+        label_options = [(1, 1)] if kind == "instruction" else [sides[i] for i in rng.permutation(len(sides))]
         for wanted in label_options:
             choice = _pick_regions(image_pair, wanted, text, used, rng)
             if choice is not None:
-                y = wanted if kind == "region" else (0, 0)
+                y = sample_labels(wanted, image_pair.types, frame.types)
                 return _make_sample(image_pair, frame, repeat_idx, text, choice, y, kind, split, used)
     return None
 

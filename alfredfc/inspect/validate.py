@@ -17,7 +17,7 @@ import numpy as np
 
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.build.label import box_iou, region_labels
-from alfredfc.build.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id
+from alfredfc.build.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id, sample_labels
 from alfredfc.build.write import file_checksums, read_jsonl, read_manifest
 from alfredfc.environment import version_differences
 from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, region_path, samples_path
@@ -250,33 +250,44 @@ def check_sample_row(where: str, split: str, row: dict, config: SampleConfig | N
     if config is not None:
         labels = {frame: int(region_labels(np.array([row[f"{frame}_iou"]]), config.positive_iou,
                                            config.negative_iou)[0]) for frame in ("target", "destination")}
-        problems += _check_labels(where, row, labels, pair, source)
+        problems += _check_labels(where, row, labels, config, pair, source)
     return problems
 
 
-def _check_labels(where: str, row: dict, labels: dict[str, int], pair: dict | None, source: dict | None) -> list[str]:
-    """What each negative_kind means (see alfredfc.build.samples) against the labels the IoUs give; the types of a
-    swapped instruction's episode are checked when its pair and ``source`` pair are given."""
+def _check_labels(where: str, row: dict, labels: dict[str, int], config: SampleConfig, pair: dict | None,
+                  source: dict | None) -> list[str]:
+    """What each negative_kind means (see alfredfc.build.samples) against the labels the IoUs give and, when the
+    image pair and the instruction's ``source`` pair are given, against their types (``sample_labels``)."""
     kind, own_instruction = row["negative_kind"], row["instruction_episode"] == row["episode"]
     region_pair = (labels["target"], labels["destination"])
     if kind in ("none", "instruction"):
-        expected_regions, expected_y = {(1, 1)}, {(1, 1)} if kind == "none" else {(0, 0)}
+        expected_regions = {(1, 1)}
     elif kind in ("region", "both"):
-        expected_regions = {(0, 1), (1, 0)}
-        expected_y = {region_pair} if kind == "region" else {(0, 0)}
+        expected_regions = set(config.region_sides())
     else:
         return [f"{where}: negative_kind {kind!r} is not one of none, region, instruction, both"]
     problems = []
     if region_pair not in expected_regions:
-        problems.append(f"{where}: a {kind!r} sample whose IoUs give region labels {region_pair}")
+        problems.append(f"{where}: a {kind!r} sample whose IoUs give region labels {region_pair} "
+                        f"(samples.region_negative = {config.region_negative!r})")
+    types = ""
+    if own_instruction:
+        expected_y = {region_pair}
+    elif pair is not None:
+        image_types = (pair["object_type"], pair["receptacle_type"])
+        instruction_types = (source["object_type"], source["receptacle_type"])
+        expected_y = {sample_labels(region_pair, image_types, instruction_types)}
+        types = f" and types {image_types} / instruction types {instruction_types}"
+        if not config.partners(image_types, instruction_types):
+            problems.append(f"{where}: the swapped instruction's episode has types {instruction_types}, not allowed "
+                            f"onto {image_types} by samples.instruction_partners = {config.instruction_partners!r}")
+    else:  # types unknown: a true region may keep its 1, never both sides
+        expected_y = {(t, d) for t in {0, region_pair[0]} for d in {0, region_pair[1]} if not (t and d)}
     if (row["y_targ"], row["y_dest"]) not in expected_y or row["y"] != int(row["y_targ"] and row["y_dest"]):
         problems.append(f"{where}: labels y_targ={row['y_targ']} y_dest={row['y_dest']} y={row['y']} do not fit "
-                        f"a {kind!r} sample with IoUs {row['target_iou']:.3f}, {row['destination_iou']:.3f}")
+                        f"a {kind!r} sample with IoUs {row['target_iou']:.3f}, {row['destination_iou']:.3f}{types}")
     if own_instruction != (kind in ("none", "region")):
         problems.append(f"{where}: a {kind!r} sample with instruction_episode {row['instruction_episode']}")
-    if not own_instruction and pair is not None and (source["object_type"] == pair["object_type"]
-                                or source["receptacle_type"] == pair["receptacle_type"]):
-        problems.append(f"{where}: the swapped instruction's episode shares the object or receptacle type")
     return problems
 
 

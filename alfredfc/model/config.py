@@ -1,4 +1,21 @@
-"""The model's configuration: one frozen dataclass, stored as JSON beside every checkpoint."""
+"""The model's configuration: one frozen dataclass, stored as JSON beside every checkpoint.
+
+The funnel, and why by default it halves the width and keeps the sequence.
+
+The paper (Sec. IV-C, V-B): layer 1 takes H^(1) = (K + D_l + 1) x 768, i.e. H counts every position times the
+width; "the dimension of the query, key, and value in the l (>1)-th layer is computed as H^(l) = floor(H^(l-1)/2)",
+"the number of attention heads ... A^(l) = floor(A^(l-1)/2)", by max-pooling applied to query, key and value.
+Halving H once means pooling ONE axis; pooling both (sequence pairs and width, as alfredfc did before) gives H/4.
+Which axis the text does not name; three facts decide for the width:
+- "dimension of the query, key, and value" is the size of those vectors, which is the width;
+- heads halve with it: at half width and half heads every head keeps BERT's 64 channels (384 / 6), whereas a
+  sequence-pooled layer at full width would have to double each head to 128 channels for no stated reason;
+- "approximately 33 M trainable parameters": at K = 16, D_l = 40 and the 30,522-token BERT vocabulary, a second
+  layer 384 wide gives 34.7M; a second layer kept at 768 (sequence pooling only) gives 40.0M.
+So layer 2 is 384 wide with 6 heads over the same K + D_l + 2 positions (our sequence has both candidate slots,
+one of them zero-filled by the Switching Head, where the paper's count has one). Funnel-Transformer's own pooling
+(the paper cites it) is along the sequence; pool_sequence = true gives that, alone or with the width.
+"""
 
 from __future__ import annotations
 
@@ -31,8 +48,11 @@ class ModelConfig:
     # "active": the context is the active candidate's own frame (target frame in target mode, destination frame in
     # destination mode); "both": K regions of each frame in both modes. The tdu baseline always sees both frames.
     context: str = "active"
-    pool_sequence: bool = True  # funnel: halve the sequence between layers by max-pooling neighbour pairs
-    pool_width: bool = True  # funnel: halve the width between layers (heads halve with it)
+    # The funnel (see the module docstring): by default layer l > 1 is half as wide with half the heads and the same
+    # sequence, so H^(l) = floor(H^(l-1) / 2) exactly. pool_sequence = true with pool_width = true is the earlier
+    # H/4 funnel; pool_sequence = true with pool_width = false halves H along the sequence instead.
+    pool_sequence: bool = False  # halve the sequence between layers by max-pooling neighbour pairs
+    pool_width: bool = True  # halve the width between layers by max-pooling neighbour channels
     keep_unpooled: bool = True  # [CLS] and the two candidate slots are never pooled
 
     def __post_init__(self):
@@ -50,11 +70,12 @@ class ModelConfig:
         return self.kind != "tdu" and (self.pool_sequence or self.pool_width)
 
     def layer_width(self, layer: int) -> int:
-        """H^(l) = floor(H^(l-1) / 2) in the width when the funnel pools widths."""
+        """The width of layer ``layer`` (0-based): halved per layer when the funnel pools widths."""
         return self.hidden >> layer if self.funnel and self.pool_width else self.hidden
 
     def layer_heads(self, layer: int) -> int:
-        return self.heads >> layer if self.funnel and self.pool_width else self.heads
+        """A^(l) = floor(A^(l-1) / 2) in every funnel, whichever axis it pools (the paper's rule for the heads)."""
+        return self.heads >> layer if self.funnel else self.heads
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,7 +1,12 @@
-"""WordPiece as in BERT (HF ``tokenizers``): a given vocab.txt, or one trained on the train split's instructions.
+"""WordPiece as in BERT (HF ``tokenizers``). The recipe's ``tokenizer.vocab`` names the vocabulary:
 
-Either way the vocabulary is copied beside the checkpoint and its sha256 goes into the run's config, so evaluation
-tokenises exactly as training did.
+- ``bert-base-uncased`` (the default, the paper's "WordPiece, as in BERT"): the file shipped in this package
+  (``bert-base-uncased-vocab.txt``, Apache-2.0, see ``BERT-VOCAB-NOTICE``);
+- ``train-split``: one built from the train split's instructions (a ~500-word vocabulary, a much smaller model);
+- anything else: the path of a vocab.txt.
+
+Whichever it is, the vocabulary is copied beside the checkpoint and its sha256 goes into the run's config, so
+evaluation tokenises exactly as training did.
 """
 
 from __future__ import annotations
@@ -18,6 +23,10 @@ from alfredfc.model.inputs import Text
 
 SPECIAL_TOKENS = ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]  # [PAD] first: id 0 is the padding id
 VOCAB_FILE = "vocab.txt"
+BERT_VOCAB = "bert-base-uncased"
+TRAIN_SPLIT_VOCAB = "train-split"
+BERT_VOCAB_PATH = Path(__file__).resolve().parent / "bert-base-uncased-vocab.txt"
+BERT_VOCAB_SHA256 = "07eced375cec144d27c900241f3e339478dec958f92fddbc551f295c992038a3"
 
 
 def sha256_of(path: Path) -> str:
@@ -41,13 +50,31 @@ def load_tokenizer(vocab_path: Path, max_tokens: int, lowercase: bool = True,
     return tokenizer
 
 
-def prepare_vocabulary(out_dir: Path, instructions: list[str], vocab: Path | None, vocab_size: int,
+def vocabulary_file(vocab: str) -> Path | None:
+    """The vocab.txt that ``tokenizer.vocab`` names, or None for ``train-split``."""
+    vocab = str(vocab)
+    if vocab == TRAIN_SPLIT_VOCAB:
+        return None
+    if vocab == BERT_VOCAB:
+        if sha256_of(BERT_VOCAB_PATH) != BERT_VOCAB_SHA256:
+            raise ValueError(f"{BERT_VOCAB_PATH}: the shipped bert-base-uncased vocabulary is damaged (sha256 differs)")
+        return BERT_VOCAB_PATH
+    if not vocab:
+        raise ValueError(f"tokenizer.vocab is empty: give {BERT_VOCAB!r}, {TRAIN_SPLIT_VOCAB!r} or a vocab.txt path")
+    path = Path(vocab)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: WordPiece vocabulary (tokenizer.vocab) not found")
+    return path
+
+
+def prepare_vocabulary(out_dir: Path, instructions: list[str], vocab: str, vocab_size: int,
                        lowercase: bool = True) -> Path:
-    """Write ``out_dir/vocab.txt``: a copy of ``vocab`` if given, else trained on ``instructions``."""
+    """Write ``out_dir/vocab.txt``: a copy of the vocabulary ``vocab`` names, or one trained on ``instructions``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / VOCAB_FILE
-    if vocab is not None:
-        shutil.copyfile(vocab, target)
+    source = vocabulary_file(vocab)
+    if source is not None:
+        shutil.copyfile(source, target)
         return target
     target.write_text("\n".join(train_vocabulary(instructions, vocab_size, lowercase)) + "\n", encoding="utf-8")
     return target
