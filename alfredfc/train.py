@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from alfredfc.data import collate, identity_file, open_split, split_instructions
+from alfredfc.metrics import SIGNIFICANCE_TEST, Prediction, confusion_counts, welch_p_value
 from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters
 from alfredfc.model.tokenizer import encode, load_tokenizer, prepare_vocabulary, sha256_of
 from alfredfc.paths import RECIPES_DIR
@@ -37,6 +38,7 @@ from alfredfc.recipe import apply_overrides, load_recipe, parse_value
 from alfredfc.torchrun import Ranks, torchrun_ranks
 
 DEFAULT_TRAIN_RECIPE = RECIPES_DIR / "shefu.toml"
+PAPER_SEEDS = 5  # "the mean and standard deviation of the accuracy over five experimental runs"
 # CLI flag -> recipe key it overrides
 FLAG_KEYS = {
     "hidden": "model.hidden", "layers": "model.layers", "heads": "model.heads", "dropout": "model.dropout",
@@ -66,7 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-dir", type=Path, help="where checkpoints and metrics go (default: runs/<model>)")
     parser.add_argument("--model", choices=MODEL_KINDS, default="shefu")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
-    parser.add_argument("--seeds", type=int, default=1, help="number of seeds (seed, seed+1, ...)")
+    parser.add_argument("--seeds", type=int, default=PAPER_SEEDS,
+                        help=f"number of seeds (seed, seed+1, ...); default {PAPER_SEEDS}, the paper's five runs; "
+                             "--seeds 1 for a quick look")
     parser.add_argument("--recipe", type=Path, default=DEFAULT_TRAIN_RECIPE)
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                         help="override any recipe key (TOML value)")
@@ -105,18 +109,34 @@ def autocast(device: torch.device):
 
 
 @torch.no_grad()
-def evaluate(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> dict:
-    """Accuracy on y and mean loss over a split (the model is left in eval mode)."""
+def predict(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> tuple[list[Prediction], float]:
+    """Every sample's prediction over a split and the mean loss (the model is left in eval mode)."""
     model.eval()
-    correct, loss_sum, count = 0, 0.0, 0
+    predictions, loss_sum = [], 0.0
     for batch in loader(dataset, tokenizer, batch_size):
         batch = batch.to(device)
         with autocast(device):
             outputs = compute_outputs(model, batch)
-        correct += int((outputs.y_hat == batch.y).sum())
         loss_sum += float(outputs.loss) * len(batch.y)
-        count += len(batch.y)
-    return {"accuracy": correct / count, "loss": loss_sum / count, "samples": count}
+        modes = [None] * len(batch.y) if outputs.p_targ is None else zip(outputs.p_targ.tolist(), outputs.p_dest.tolist())
+        start = len(predictions)
+        for k, (y_targ, y_dest, y, p, y_hat, per_mode) in enumerate(zip(
+                batch.y_targ.tolist(), batch.y_dest.tolist(), batch.y.tolist(), outputs.p.tolist(),
+                outputs.y_hat.tolist(), modes)):
+            predictions.append(Prediction(dataset.samples[start + k]["sample_id"], y_targ, y_dest, y, p, y_hat,
+                                          *(per_mode or (None, None))))
+    return predictions, loss_sum / len(predictions)
+
+
+def evaluate(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> dict:
+    """Accuracy on y, mean loss and the TP / TN / FP / FN counts over a split."""
+    return prediction_summary(*predict(model, dataset, tokenizer, device, batch_size))
+
+
+def prediction_summary(predictions: list[Prediction], loss: float) -> dict:
+    correct = sum(p.y_hat == p.y for p in predictions)
+    return {"accuracy": correct / len(predictions), "loss": loss, "samples": len(predictions),
+            "confusion": confusion_counts(predictions)}
 
 
 class ShuffledLabels(torch.utils.data.Dataset):
@@ -294,7 +314,8 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
                     train_cfg["eval_batch_size"])
     metrics = {"model": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels,
                "parameters": parameters, "best_step": best_entry["step"], "val_accuracy": best_entry["val_accuracy"],
-               "test_accuracy": test["accuracy"], "test_samples": test["samples"], "history": history}
+               "test_accuracy": test["accuracy"], "test_samples": test["samples"],
+               "test_confusion": test["confusion"], "history": history}
     (seed_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
     write_curve(history, seed_dir / "curve.png")
     return metrics
@@ -350,14 +371,39 @@ def seed_dirs(run: Path) -> list[Path]:
 
 
 def comparison_table(summaries: list[dict]) -> str:
-    """The models side by side, like the paper's Table I."""
-    lines = [f"{'model':<28} {'seeds':>5} {'params':>12} {'val acc [%]':>14} {'test acc [%]':>14}"]
+    """The models side by side, like the paper's Table I, each tested against the first; then the TP / TN / FP / FN
+    counts per mode and per sample (mean over seeds)."""
+    reference = summaries[0]
+    lines = [f"{'model':<28} {'seeds':>5} {'params':>12} {'val acc [%]':>14} {'test acc [%]':>14}   "
+             f"p vs {run_name(reference)}"]
     for s in summaries:
-        name = s["model"] + (" (shuffled)" if s["shuffle_labels"] else "")
-        lines.append(f"{name:<28} {len(s['seeds']):>5} {s['parameters']:>12,} "
+        p = welch_p_value(reference["test_accuracy"], s["test_accuracy"]) if s is not reference else None
+        p_text = "-" if s is reference else "n/a (needs 2+ seeds and some spread)" if p is None else f"{p:.2g}"
+        lines.append(f"{run_name(s):<28} {len(s['seeds']):>5} {s['parameters']:>12,} "
                      f"{100 * s['val_accuracy_mean']:>7.1f} +- {100 * s['val_accuracy_std']:<4.1f}"
-                     f"{100 * s['test_accuracy_mean']:>7.1f} +- {100 * s['test_accuracy_std']:<4.1f}")
+                     f"{100 * s['test_accuracy_mean']:>7.1f} +- {100 * s['test_accuracy_std']:<4.1f}   {p_text}")
+    lines += [f"p: {SIGNIFICANCE_TEST} against the first run", "",
+              f"test TP / TN / FP / FN, mean over seeds   " + "   ".join(f"{c:<22}" for c in CONFUSION_COLUMNS)]
+    for s in summaries:
+        counts = mean_confusion(s.get("test_confusion", []))
+        cells = ["/".join(f"{v:g}" for v in counts[c].values()) if c in counts else "-" for c in CONFUSION_COLUMNS]
+        lines.append(f"{run_name(s):<40} " + "   ".join(f"{c:<22}" for c in cells))
     return "\n".join(lines)
+
+
+CONFUSION_COLUMNS = ("target", "destination", "both modes", "sample")
+
+
+def run_name(summary: dict) -> str:
+    return summary["model"] + (" (shuffled)" if summary["shuffle_labels"] else "")
+
+
+def mean_confusion(per_seed: list[dict]) -> dict[str, dict[str, float]]:
+    """The seeds' TP / TN / FP / FN counts averaged, per mode and per sample (one decimal)."""
+    if not per_seed:
+        return {}
+    return {column: {k: round(statistics.fmean(c[column][k] for c in per_seed), 1) for k in per_seed[0][column]}
+            for column in per_seed[0]}
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -370,7 +416,7 @@ def summarise(kind: str, runs: list[dict]) -> dict:
     return {"model": kind, "seeds": [r["seed"] for r in runs], "shuffle_labels": runs[0]["shuffle_labels"],
             "parameters": runs[0]["parameters"], "test_accuracy_mean": test_mean, "test_accuracy_std": test_std,
             "val_accuracy_mean": val_mean, "val_accuracy_std": val_std,
-            "test_accuracy": [r["test_accuracy"] for r in runs]}
+            "test_accuracy": [r["test_accuracy"] for r in runs], "test_confusion": [r["test_confusion"] for r in runs]}
 
 
 def format_summary(summary: dict) -> str:

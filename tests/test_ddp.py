@@ -17,7 +17,8 @@ from test_data import write_tiny_dataset
 
 # a tiny model; dropout 0 so that the only difference between the runs is the order of float sums
 FLAGS = ["--steps", "60", "--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4",
-         "--context-regions", "4", "--lr", "2e-3", "--max-tokens", "16", "--dropout", "0", "--batch-size", "8"]
+         "--context-regions", "4", "--lr", "2e-3", "--max-tokens", "16", "--dropout", "0", "--batch-size", "8",
+         "--seeds", "1"]
 
 
 @pytest.fixture(scope="module")

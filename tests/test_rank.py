@@ -66,7 +66,7 @@ def test_rank_scores_every_candidate_like_single_rows(kind, tokenizer):
 def test_rank_command_on_a_trained_run(tmp_path, capsys):
     data = write_tiny_dataset(tmp_path / "data", seed=3, pairs=(8, 4, 4))
     main(["train", str(data), "--run-dir", str(tmp_path / "run"), "--steps", "4", "--eval-every", "2",
-          "--hidden", "32", "--heads", "4", "--context-regions", "3"])
+          "--hidden", "32", "--heads", "4", "--context-regions", "3", "--seeds", "1"])
     capsys.readouterr()
     assert main(["rank", str(tmp_path / "run"), "--data", str(data), "--pair-index", "1"]) == 0
     result = json.loads(capsys.readouterr().out)

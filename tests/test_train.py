@@ -8,10 +8,11 @@ import pytest
 import torch
 
 from alfredfc.cli import main
+from alfredfc.metrics import welch_p_value
 from test_data import write_tiny_dataset
 
 TINY_FLAGS = ["--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4", "--context-regions", "4",
-              "--lr", "2e-3", "--max-tokens", "16"]  # a tiny model learns the label prior fast at this lr
+              "--lr", "2e-3", "--max-tokens", "16", "--seeds", "1"]  # a tiny model learns the label prior fast at this lr
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,26 @@ def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path):
 @pytest.mark.parametrize("kind", ["shefu-no-head", "shefu-no-tail"])
 def test_ablations_train_and_two_seeds_give_mean_and_std(tiny, tmp_path, kind):
     run_dir = tmp_path / kind
-    main(["train", str(tiny), "--run-dir", str(run_dir), "--steps", "10", "--seeds", "2", *TINY_FLAGS,
+    main(["train", str(tiny), "--run-dir", str(run_dir), "--steps", "10", *TINY_FLAGS, "--seeds", "2",
           "--model", kind])
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["seeds"] == [0, 1] and summary["model"] == kind and len(summary["test_accuracy"]) == 2
+
+
+def test_default_is_five_seeds_and_compare_prints_p_value_and_counts(tiny, tmp_path, capsys):
+    flags = [flag for flag in TINY_FLAGS if flag not in ("--seeds", "1")]  # the default: the paper's five runs
+    for kind in ("shefu", "tdu"):
+        assert main(["train", str(tiny), "--run-dir", str(tmp_path / kind), "--model", kind, "--steps", "3",
+                     *flags]) == 0
+    summaries = {kind: json.loads((tmp_path / kind / "summary.json").read_text()) for kind in ("shefu", "tdu")}
+    assert summaries["shefu"]["seeds"] == [0, 1, 2, 3, 4] and len(summaries["tdu"]["test_confusion"]) == 5
+    capsys.readouterr()
+    assert main(["compare", str(tmp_path / "shefu"), str(tmp_path / "tdu")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[-1] == "shefu" and "Welch's t-test" in lines[3]
+    p = welch_p_value(summaries["shefu"]["test_accuracy"], summaries["tdu"]["test_accuracy"])
+    assert lines[2].split()[-1] == ("n/a (needs 2+ seeds and some spread)".split()[-1] if p is None else f"{p:.2g}")
+    shefu_counts, tdu_counts = lines[6].split()[1:], lines[7].split()[1:]
+    assert len(shefu_counts) == 4 and tdu_counts[:3] == ["-", "-", "-"]  # the baseline has no per-mode output
+    samples = summaries["shefu"]["test_confusion"][0]["sample"]
+    assert sum(float(v) for v in shefu_counts[3].split("/")) == pytest.approx(sum(samples.values()))

@@ -1,4 +1,5 @@
-"""Accuracy (y = y_targ AND y_dest) of a trained run's best checkpoint(s) on one split of a dataset."""
+"""Accuracy (y = y_targ AND y_dest) and TP / TN / FP / FN counts of a trained run's best checkpoint(s) on one split
+of a dataset; with --errors, the paper's error analysis (a Fig. 3-like grid of the errors and a CSV to categorise)."""
 
 from __future__ import annotations
 
@@ -11,22 +12,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, help="dataset OUT/ (default: the one the run was trained on)")
     parser.add_argument("--split", choices=("train", "val", "test"), default="test")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    parser.add_argument("--errors", type=Path, metavar="DIR",
+                        help="write DIR/<seed-dir>/errors.png (wrong samples, drawn like Fig. 3) and errors.csv "
+                             "(one row per wrong sample and mode, category pre-filled where a rule can tell)")
+    parser.add_argument("--tiny-area", type=float, default=None,
+                        help="--errors: the TR rule's box area in pixels (default 32 x 32)")
+    parser.add_argument("--max-drawn", type=int, default=24, help="--errors: samples drawn in the grid")
 
 
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from alfredfc.data import open_split
-    from alfredfc.train import evaluate, load_trained, mean_std, seed_dirs
+    from alfredfc.data import is_export, open_split
+    from alfredfc.inspect.contents import load_contents
+    from alfredfc.inspect.errors import TINY_AREA, write_error_analysis
+    from alfredfc.metrics import COUNTS
+    from alfredfc.train import load_trained, mean_std, predict, prediction_summary, seed_dirs
 
     device = torch.device(args.device)
     accuracies = []
     for seed_dir in seed_dirs(args.run_dir):
         model, tokenizer, stored = load_trained(seed_dir, device)
         data = args.data or Path(stored["data"])
-        result = evaluate(model, open_split(data, args.split, model.config.context_regions), tokenizer, device)
+        if args.errors and is_export(data):
+            raise ValueError(f"{data}: an export has no frames to draw; give --data the build folder for --errors")
+        predictions, loss = predict(model, open_split(data, args.split, model.config.context_regions), tokenizer,
+                                    device)
+        result = prediction_summary(predictions, loss)
         accuracies.append(result["accuracy"])
-        print(f"{seed_dir}: {args.split} accuracy {100 * result['accuracy']:.1f} % on {result['samples']} samples")
+        counts = "  ".join(f"{column}: " + "/".join(str(c[k]) for k in COUNTS)
+                           for column, c in result["confusion"].items())
+        print(f"{seed_dir}: {args.split} accuracy {100 * result['accuracy']:.1f} % on {result['samples']} samples; "
+              f"TP/TN/FP/FN {counts}")
+        if args.errors:
+            report = write_error_analysis(load_contents(data), args.split, predictions, args.errors / seed_dir.name,
+                                          TINY_AREA if args.tiny_area is None else args.tiny_area, args.max_drawn)
+            print(f"  {report.errors} errors in {report.samples} samples ({report.categorised} categorised by rule): "
+                  f"{report.table}" + (f", {report.drawn} drawn in {report.grid}" if report.drawn else ""))
     mean, std = mean_std(accuracies)
     print(f"{args.split} accuracy {100 * mean:.1f} +- {100 * std:.1f} % over {len(accuracies)} seed(s)")
     return 0

@@ -55,8 +55,8 @@ def find_sample(contents: Contents, sample_id: str) -> dict:
     raise KeyError(f"{contents.root}: no sample with sample_id {sample_id!r}")
 
 
-def render_sample(contents: Contents, sample: dict, scale: int = 2) -> np.ndarray:
-    """The picture of one sample as a BGR uint8 array."""
+def render_sample(contents: Contents, sample: dict, scale: int = 2, notes: tuple[str, ...] = ()) -> np.ndarray:
+    """The picture of one sample as a BGR uint8 array; ``notes`` are extra caption lines (e.g. predictions)."""
     pair = contents.pair_by_episode()[sample["episode"]]
     boxes = load_region_array(contents.root, "boxes")
     panels = []
@@ -77,6 +77,7 @@ def render_sample(contents: Contents, sample: dict, scale: int = 2) -> np.ndarra
     ]
     if sample["instruction_episode"] != sample["episode"]:
         lines.append(f"instruction taken from {sample['instruction_episode']}")
+    lines += notes
     lines.append("red: true target  orange: true destination  blue: candidates")
     return np.vstack([images, _caption(lines, images.shape[1], 0.4 * scale)])
 
@@ -92,7 +93,11 @@ def choose_samples(contents: Contents, count: int, seed: int, split: str | None 
 
 def render_grid(contents: Contents, samples: list[dict], scale: int = 1) -> np.ndarray:
     """A contact sheet: the samples' pictures in a near-square grid, padded to a common tile size."""
-    tiles = [render_sample(contents, sample, scale) for sample in samples]
+    return tile_sheet([render_sample(contents, sample, scale) for sample in samples])
+
+
+def tile_sheet(tiles: list[np.ndarray]) -> np.ndarray:
+    """Pictures in a near-square grid on a grey sheet, each in a cell of the largest one's size."""
     height = max(tile.shape[0] for tile in tiles)
     width = max(tile.shape[1] for tile in tiles)
     columns = int(np.ceil(np.sqrt(len(tiles))))

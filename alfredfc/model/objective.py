@@ -22,6 +22,8 @@ class Outputs:
     loss: torch.Tensor  # scalar
     y_hat: torch.Tensor  # [B] long, the prediction of y
     p: torch.Tensor  # [B] probability that y = 1 (SHeFU: p_targ * p_dest)
+    p_targ: torch.Tensor | None = None  # [B] per-mode probabilities (SHeFU; the baseline has none)
+    p_dest: torch.Tensor | None = None
 
 
 def context_for_modes(batch: SampleBatch, policy: str):
@@ -52,4 +54,4 @@ def compute_outputs(model: nn.Module, batch: SampleBatch, lambda_targ: float = 1
     )
     p = positive_probability(logits)
     y_hat = ((p[:size] > 0.5) & (p[size:] > 0.5)).long()
-    return Outputs(loss, y_hat, p[:size] * p[size:])
+    return Outputs(loss, y_hat, p[:size] * p[size:], p[:size], p[size:])

@@ -1,0 +1,73 @@
+"""What the paper reports about a trained model beyond accuracy: TP / TN / FP / FN counts per mode and per sample,
+and the significance of a difference between two models over their seeds.
+
+The paper's counts (453 + 662 + 24 + 233 = 1372 = 2 x 686 test samples) are per mode, summed over the target and
+the destination mode; the baseline predicts only y, so it has per-sample counts alone.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+COUNTS = ("tp", "tn", "fp", "fn")
+MODES = ("target", "destination")
+SIGNIFICANCE_TEST = "Welch's t-test (two-sided) on the per-seed test accuracies"
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """One test sample as a model saw it; ``p_targ``/``p_dest`` are None for the baseline (no per-mode output)."""
+
+    sample_id: str
+    y_targ: int
+    y_dest: int
+    y: int
+    p: float  # probability that y = 1 (SHeFU: p_targ * p_dest)
+    y_hat: int
+    p_targ: float | None = None
+    p_dest: float | None = None
+
+    def mode(self, mode: str) -> tuple[int, int | None]:
+        """(true label, predicted label or None) of ``mode``: target, destination or sample."""
+        if mode == "sample":
+            return self.y, self.y_hat
+        truth, p = (self.y_targ, self.p_targ) if mode == "target" else (self.y_dest, self.p_dest)
+        return truth, None if p is None else int(p > 0.5)
+
+
+def confusion(pairs) -> dict[str, int]:
+    """TP / TN / FP / FN of (truth, prediction) pairs."""
+    counts = dict.fromkeys(COUNTS, 0)
+    for truth, predicted in pairs:
+        counts[("t" if truth == predicted else "f") + ("p" if predicted else "n")] += 1
+    return counts
+
+
+def confusion_counts(predictions: list[Prediction]) -> dict[str, dict[str, int]]:
+    """Counts per sample, per mode and summed over both modes (the paper's figure); modes only where predicted."""
+    result = {"sample": confusion(p.mode("sample") for p in predictions)}
+    if predictions and predictions[0].p_targ is not None:
+        for mode in MODES:
+            result[mode] = confusion(p.mode(mode) for p in predictions)
+        result["both modes"] = {k: result["target"][k] + result["destination"][k] for k in COUNTS}
+    return result
+
+
+def welch_p_value(a: list[float], b: list[float]) -> float | None:
+    """Two-sided p of Welch's t-test, or None where it is undefined (under two runs, or no spread at all).
+
+    Why Welch's t: the runs of one model are independent trainings (a seed of one model shares nothing that pairs
+    it with the same seed of another architecture), their accuracies are close to normal, and two models need not
+    spread alike. With five runs a rank test cannot reach the paper's p < 0.01 unless all ten runs separate
+    perfectly (Mann-Whitney's smallest two-sided p at 5 + 5 is 2 / 252 = 0.0079).
+    """
+    from scipy import stats
+
+    if len(a) < 2 or len(b) < 2 or (len(set(a)) == 1 and len(set(b)) == 1):
+        return None
+    with warnings.catch_warnings():  # scipy calls the exact zero spread of a constant group "precision loss"
+        warnings.filterwarnings("ignore", "Precision loss", RuntimeWarning)
+        p = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    return None if math.isnan(p) else p

@@ -1,0 +1,32 @@
+"""TP / TN / FP / FN per mode and per sample, and the significance test of ``compare``."""
+
+from __future__ import annotations
+
+import pytest
+
+from alfredfc.metrics import Prediction, confusion_counts, welch_p_value
+
+
+def test_counts_per_mode_per_sample_and_both_modes():
+    predictions = [
+        Prediction("a", 1, 1, 1, 0.81, 1, 0.9, 0.9),  # target TP, destination TP, sample TP
+        Prediction("b", 1, 0, 0, 0.36, 0, 0.9, 0.4),  # target TP, destination TN, sample TN
+        Prediction("c", 0, 1, 0, 0.54, 1, 0.6, 0.9),  # target FP, destination TP, sample FP
+        Prediction("d", 1, 1, 1, 0.27, 0, 0.3, 0.9),  # target FN, destination TP, sample FN
+    ]
+    counts = confusion_counts(predictions)
+    assert counts["target"] == {"tp": 2, "tn": 0, "fp": 1, "fn": 1}
+    assert counts["destination"] == {"tp": 3, "tn": 1, "fp": 0, "fn": 0}
+    assert counts["sample"] == {"tp": 1, "tn": 1, "fp": 1, "fn": 1}
+    assert counts["both modes"] == {"tp": 5, "tn": 1, "fp": 1, "fn": 1}
+    assert sum(counts["both modes"].values()) == 2 * len(predictions)  # the paper's 1372 = 2 x 686
+    baseline = confusion_counts([Prediction("a", 1, 1, 1, 0.2, 0), Prediction("b", 0, 1, 0, 0.1, 0)])
+    assert baseline == {"sample": {"tp": 0, "tn": 1, "fp": 0, "fn": 1}}  # no per-mode output, no mode counts
+
+
+def test_welch_p_value():
+    # t = -2 with 8 degrees of freedom (equal spreads): two-sided p = 0.0805
+    assert welch_p_value([1, 2, 3, 4, 5], [3, 4, 5, 6, 7]) == pytest.approx(0.0805, abs=5e-4)
+    assert welch_p_value([0.83, 0.84, 0.82, 0.83, 0.85], [0.79, 0.80, 0.78, 0.79, 0.80]) < 0.01
+    assert welch_p_value([0.8], [0.7, 0.6]) is None  # one run has no spread to test against
+    assert welch_p_value([0.5, 0.5], [0.5, 0.5]) is None
