@@ -421,7 +421,7 @@ def summarise(kind: str, runs: list[dict]) -> dict:
 
 def format_summary(summary: dict) -> str:
     control = " (label-shuffled control)" if summary["shuffle_labels"] else ""
-    return (f"{summary['model']}{control}: test accuracy {100 * summary['test_accuracy_mean']:.1f} +- "
+    return (f"{summary['model']}{control} ({summary['parameters']:,} trainable parameters): test accuracy {100 * summary['test_accuracy_mean']:.1f} +- "
             f"{100 * summary['test_accuracy_std']:.1f} % over seeds {summary['seeds']} "
             f"(val {100 * summary['val_accuracy_mean']:.1f} +- {100 * summary['val_accuracy_std']:.1f} %)")
 
