@@ -66,6 +66,7 @@ def test_the_wheel_carries_the_recipes_and_the_manifest_and_finds_them(tmp_path)
         assert f"alfredfc/recipes/{recipe.name}" in names
     for manifest in MANIFESTS_DIR.glob("*.jsonl"):
         assert f"alfredfc/manifests/{manifest.name}" in names
+    assert {"alfredfc/model/bert-base-uncased-vocab.txt", "alfredfc/model/LICENSE-BERT-VOCAB.txt"} <= names
     zipfile.ZipFile(wheel).extractall(tmp_path / "site")
     found = subprocess.run(
         [sys.executable, "-c", "from alfredfc.paths import DEFAULT_RECIPE, MANIFESTS_DIR; "

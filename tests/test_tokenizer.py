@@ -18,7 +18,7 @@ def test_shipped_vocabulary_is_bert_base_uncased_with_its_notice():
     lines = BERT_VOCAB_PATH.read_text(encoding="utf-8").splitlines()
     assert len(lines) == 30522 and sha256_of(BERT_VOCAB_PATH) == BERT_VOCAB_SHA256
     assert [lines[i] for i in (0, 100, 101, 102, 103)] == ["[PAD]", "[UNK]", "[CLS]", "[SEP]", "[MASK]"]
-    assert "Apache License, Version 2.0" in (BERT_VOCAB_PATH.parent / "BERT-VOCAB-NOTICE").read_text()
+    assert "Apache License, Version 2.0" in (BERT_VOCAB_PATH.parent / "LICENSE-BERT-VOCAB.txt").read_text()
     if SHARED_VOCAB.is_file():  # the copy in ../shared it was taken from
         assert BERT_VOCAB_PATH.read_bytes() == SHARED_VOCAB.read_bytes()
     assert load_recipe(DEFAULT_TRAIN_RECIPE)["tokenizer"]["vocab"] == BERT_VOCAB

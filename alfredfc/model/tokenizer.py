@@ -1,7 +1,7 @@
 """WordPiece as in BERT (HF ``tokenizers``). The recipe's ``tokenizer.vocab`` names the vocabulary:
 
 - ``bert-base-uncased`` (the default, the paper's "WordPiece, as in BERT"): the file shipped in this package
-  (``bert-base-uncased-vocab.txt``, Apache-2.0, see ``BERT-VOCAB-NOTICE``);
+  (``bert-base-uncased-vocab.txt``, Apache-2.0, see ``LICENSE-BERT-VOCAB.txt``);
 - ``train-split``: one built from the train split's instructions (a ~500-word vocabulary, a much smaller model);
 - anything else: the path of a vocab.txt.
 
