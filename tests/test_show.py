@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import shutil
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -26,15 +30,30 @@ def _sample_and_pair(out, frame: str):
     return sample, pairs[sample["episode"]]
 
 
+def _with_destination_miss(built: Path, copy: Path) -> Path:
+    """A copy of the build whose first test sample has a missed destination candidate (region negatives replace
+    the target by default, so no built sample has one)."""
+    shutil.copytree(built, copy)
+    path = copy / "samples" / "test.jsonl"
+    rows = read_jsonl(path)
+    pair = {p["episode"]: p for p in read_jsonl(copy / "pairs.jsonl")}[rows[0]["episode"]]
+    iou = np.load(copy / "regions" / "iou.npy")
+    miss = next(r for r in range(*pair["destination_regions"]) if iou[r] <= 0.3)
+    rows[0] = {**rows[0], "destination_region": miss, "destination_iou": float(iou[miss])}
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return copy
+
+
 @pytest.mark.parametrize("frame", ["target", "destination"])
 def test_boxes_are_drawn_where_the_data_puts_them(built_dataset, tmp_path, frame):
-    sample, pair = _sample_and_pair(built_dataset, frame)
+    data = built_dataset if frame == "target" else _with_destination_miss(built_dataset, tmp_path / "data")
+    sample, pair = _sample_and_pair(data, frame)
     png = tmp_path / "sample.png"
-    assert main(["show", str(built_dataset), sample["sample_id"], "--out", str(png)]) == 0
+    assert main(["show", str(data), sample["sample_id"], "--out", str(png)]) == 0
     image = cv2.imread(str(png))
     assert image.shape[1] == 2 * 300 * SCALE + GAP and image.shape[0] > 300 * SCALE  # two frames and a caption
     offset = 0 if frame == "target" else 300 * SCALE + GAP
-    candidate = np.load(built_dataset / "regions" / "boxes.npy")[sample[f"{frame}_region"]]
+    candidate = np.load(data / "regions" / "boxes.npy")[sample[f"{frame}_region"]]
     assert _top_edge_colour(image, pair[f"{frame}_box"], offset) == (RED if frame == "target" else ORANGE)
     assert _top_edge_colour(image, candidate, offset) == BLUE
     caption = image[300 * SCALE:]

@@ -42,6 +42,22 @@ def test_edited_label_is_named(built_dataset, tmp_path, capsys):
     assert f"samples/train.jsonl:{line + 1}: labels y_targ=0" in text
 
 
+def test_swapped_instruction_labels_follow_the_types(built_dataset, tmp_path, capsys):
+    """A swapped instruction of another object type cannot keep y_targ = 1; validate names the line and the types."""
+    out = corrupted(built_dataset, tmp_path / "OUT")
+    pairs = {p["episode"]: p for p in read_jsonl(out / "pairs.jsonl")}
+    path = out / "samples" / "train.jsonl"
+    rows = read_jsonl(path)
+    line = next(k for k, r in enumerate(rows) if r["negative_kind"] == "instruction"
+                and pairs[r["episode"]]["object_type"] != pairs[r["instruction_episode"]]["object_type"])
+    assert rows[line]["y_targ"] == 0  # as built
+    rows[line]["y_targ"] = 1
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    code, text = validate(out, capsys)
+    assert code == 1 and f"samples/train.jsonl:{line + 1}: labels y_targ=1" in text
+    assert f"types ('{pairs[rows[line]['episode']]['object_type']}'" in text
+
+
 def test_truncated_feature_file_is_named(built_dataset, tmp_path, capsys):
     out = corrupted(built_dataset, tmp_path / "OUT")
     path = out / "regions" / "features.npy"
