@@ -8,11 +8,13 @@ the destination mode; the baseline predicts only y, so it has per-sample counts 
 from __future__ import annotations
 
 import math
+import statistics
 import warnings
 from dataclasses import dataclass
 
 COUNTS = ("tp", "tn", "fp", "fn")
 MODES = ("target", "destination")
+CONFUSION_COLUMNS = (*MODES, "both modes", "sample")
 SIGNIFICANCE_TEST = "Welch's t-test (two-sided) on the per-seed test accuracies"
 
 
@@ -53,6 +55,14 @@ def confusion_counts(predictions: list[Prediction]) -> dict[str, dict[str, int]]
             result[mode] = confusion(p.mode(mode) for p in predictions)
         result["both modes"] = {k: result["target"][k] + result["destination"][k] for k in COUNTS}
     return result
+
+
+def mean_confusion(per_seed: list[dict]) -> dict[str, dict[str, float]]:
+    """The seeds' counts (``confusion_counts`` of each) averaged, rounded to one decimal."""
+    if not per_seed:
+        return {}
+    return {column: {k: round(statistics.fmean(c[column][k] for c in per_seed), 1) for k in COUNTS}
+            for column in per_seed[0]}
 
 
 def welch_p_value(a: list[float], b: list[float]) -> float | None:

@@ -30,7 +30,8 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from alfredfc.data import collate, identity_file, open_split, split_instructions
-from alfredfc.metrics import SIGNIFICANCE_TEST, Prediction, confusion_counts, welch_p_value
+from alfredfc.metrics import (CONFUSION_COLUMNS, SIGNIFICANCE_TEST, Prediction, confusion_counts, mean_confusion,
+                              welch_p_value)
 from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters
 from alfredfc.model.tokenizer import encode, load_tokenizer, prepare_vocabulary, sha256_of
 from alfredfc.paths import RECIPES_DIR
@@ -118,13 +119,12 @@ def predict(model, dataset, tokenizer, device: torch.device, batch_size: int = 6
         with autocast(device):
             outputs = compute_outputs(model, batch)
         loss_sum += float(outputs.loss) * len(batch.y)
-        modes = [None] * len(batch.y) if outputs.p_targ is None else zip(outputs.p_targ.tolist(), outputs.p_dest.tolist())
-        start = len(predictions)
-        for k, (y_targ, y_dest, y, p, y_hat, per_mode) in enumerate(zip(
-                batch.y_targ.tolist(), batch.y_dest.tolist(), batch.y.tolist(), outputs.p.tolist(),
-                outputs.y_hat.tolist(), modes)):
-            predictions.append(Prediction(dataset.samples[start + k]["sample_id"], y_targ, y_dest, y, p, y_hat,
-                                          *(per_mode or (None, None))))
+        size = len(batch.y)
+        ids = [dataset.samples[i]["sample_id"] for i in range(len(predictions), len(predictions) + size)]
+        per_mode = [[None] * size] * 2 if outputs.p_targ is None else [outputs.p_targ.tolist(), outputs.p_dest.tolist()]
+        predictions += [Prediction(*fields) for fields in zip(
+            ids, batch.y_targ.tolist(), batch.y_dest.tolist(), batch.y.tolist(), outputs.p.tolist(),
+            outputs.y_hat.tolist(), *per_mode)]
     return predictions, loss_sum / len(predictions)
 
 
@@ -383,7 +383,7 @@ def comparison_table(summaries: list[dict]) -> str:
                      f"{100 * s['val_accuracy_mean']:>7.1f} +- {100 * s['val_accuracy_std']:<4.1f}"
                      f"{100 * s['test_accuracy_mean']:>7.1f} +- {100 * s['test_accuracy_std']:<4.1f}   {p_text}")
     lines += [f"p: {SIGNIFICANCE_TEST} against the first run", "",
-              f"test TP / TN / FP / FN, mean over seeds   " + "   ".join(f"{c:<22}" for c in CONFUSION_COLUMNS)]
+              f"{'test TP/TN/FP/FN, mean over seeds':<40} " + "   ".join(f"{c:<22}" for c in CONFUSION_COLUMNS)]
     for s in summaries:
         counts = mean_confusion(s.get("test_confusion", []))
         cells = ["/".join(f"{v:g}" for v in counts[c].values()) if c in counts else "-" for c in CONFUSION_COLUMNS]
@@ -391,19 +391,8 @@ def comparison_table(summaries: list[dict]) -> str:
     return "\n".join(lines)
 
 
-CONFUSION_COLUMNS = ("target", "destination", "both modes", "sample")
-
-
 def run_name(summary: dict) -> str:
     return summary["model"] + (" (shuffled)" if summary["shuffle_labels"] else "")
-
-
-def mean_confusion(per_seed: list[dict]) -> dict[str, dict[str, float]]:
-    """The seeds' TP / TN / FP / FN counts averaged, per mode and per sample (one decimal)."""
-    if not per_seed:
-        return {}
-    return {column: {k: round(statistics.fmean(c[column][k] for c in per_seed), 1) for k in per_seed[0][column]}
-            for column in per_seed[0]}
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from alfredfc.metrics import Prediction, confusion_counts, welch_p_value
+from alfredfc.metrics import Prediction, confusion_counts, mean_confusion, welch_p_value
 
 
 def test_counts_per_mode_per_sample_and_both_modes():
@@ -22,6 +22,8 @@ def test_counts_per_mode_per_sample_and_both_modes():
     assert sum(counts["both modes"].values()) == 2 * len(predictions)  # the paper's 1372 = 2 x 686
     baseline = confusion_counts([Prediction("a", 1, 1, 1, 0.2, 0), Prediction("b", 0, 1, 0, 0.1, 0)])
     assert baseline == {"sample": {"tp": 0, "tn": 1, "fp": 0, "fn": 1}}  # no per-mode output, no mode counts
+    two_seeds = mean_confusion([baseline, {"sample": {"tp": 1, "tn": 1, "fp": 0, "fn": 0}}])
+    assert two_seeds == {"sample": {"tp": 0.5, "tn": 1.0, "fp": 0.0, "fn": 0.5}}
 
 
 def test_welch_p_value():
