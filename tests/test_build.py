@@ -82,8 +82,8 @@ def test_build_writes_the_contract(built_dataset, synth_root):
                 assert s["target_iou"] >= 0.7
             if s["y_dest"]:
                 assert s["destination_iou"] >= 0.7
-            if s["negative_kind"] in ("region", "both"):
-                assert min(s["target_iou"], s["destination_iou"]) <= 0.3
+            if s["negative_kind"] in ("region", "both"):  # the paper: a miss selected as the target candidate
+                assert s["target_iou"] <= 0.3 and s["destination_iou"] >= 0.7
             assert episode_split.setdefault(s["episode"], split) == split, "an episode is in two splits"
     assert {s["negative_kind"] for lines in samples.values() for s in lines} == {"none", "region", "instruction",
                                                                                  "both"}
