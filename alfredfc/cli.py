@@ -26,9 +26,9 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("split", "split", "regenerate the splits of an output with a new seed, keeping the old split"),
     ("validate", "validate", "check an output's (or an export's) checksums, schema, labels, balance and splits"),
     ("export", "export", "write a build as Parquet + dataset card for Hugging Face datasets and the Hub"),
-    ("train", "train", "train SHeFU, an ablation or the extended-TDU baseline (one or more seeds)"),
-    ("evaluate", "evaluate", "accuracy of a trained run on one split of a dataset"),
-    ("compare", "compare", "print the table of trained models (mean +- std over seeds)"),
+    ("train", "train", "train SHeFU, an ablation or the extended-TDU baseline (five seeds by default)"),
+    ("evaluate", "evaluate", "accuracy and TP/TN/FP/FN of a trained run on one split; --errors: the error analysis"),
+    ("compare", "compare", "print the table of trained models (mean +- std over seeds, p-values, TP/TN/FP/FN)"),
     ("rank", "rank", "rank all target x destination candidate pairs of one scene for an instruction"),
 ]
 

@@ -1,4 +1,4 @@
-"""The training app: ``main(argv)`` trains one model kind for one or more seeds on a built ALFRED-fc dataset.
+"""The training app: ``main(argv)`` trains one model kind on a built ALFRED-fc dataset, five seeds by default.
 
 Per seed, ``RUN/seed-<s>/`` holds ``config.json`` (the effective recipe, dataset and vocabulary checksums),
 ``vocab.txt``, ``last.pt`` (model, optimiser, step, RNG, history: what a resume needs), ``best.pt`` (the model

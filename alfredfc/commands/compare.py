@@ -1,4 +1,5 @@
-"""Print the table of trained models (test accuracy at the best validation step, mean +- std over seeds)."""
+"""Print the table of trained models (test accuracy at the best validation step, mean +- std over seeds), the p-value
+of Welch's t-test of each against the first, and their test TP / TN / FP / FN counts per mode and per sample."""
 
 from __future__ import annotations
 
