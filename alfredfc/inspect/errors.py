@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from alfredfc.build.samples import SampleConfig
 from alfredfc.inspect.contents import Contents, load_region_array
 from alfredfc.inspect.show import render_sample, tile_sheet, write_png
 from alfredfc.metrics import MODES, Prediction
@@ -86,8 +87,8 @@ def error_rows(contents: Contents, split: str, predictions: list[Prediction], ti
     """The CSV rows (dicts) of every (sample, mode) error, in sample order."""
     samples = {row["sample_id"]: row for row in contents.samples[split]}
     pairs = contents.pair_by_episode()
-    positive_iou = float(contents.manifest.get("recipe", {}).get("samples", {}).get("positive_iou", 0.7))
-    tables = RegionTables(contents.root, positive_iou)
+    config = SampleConfig.from_recipe((contents.manifest.get("recipe") or {}).get("samples", {}))
+    tables = RegionTables(contents.root, config.positive_iou)
     rows = []
     for prediction in predictions:
         sample = samples[prediction.sample_id]
