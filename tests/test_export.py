@@ -24,7 +24,7 @@ from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, expo
                                     region_column)
 from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, load_region_array  # noqa: E402
 from alfredfc.inspect.validate import SAMPLE_FIELDS  # noqa: E402
-from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary  # noqa: E402
+from alfredfc.model.tokenizer import TRAIN_SPLIT_VOCAB, load_tokenizer, prepare_vocabulary  # noqa: E402
 from alfredfc.train import batch_indices, make_tokenize  # noqa: E402
 
 K = 16
@@ -143,7 +143,8 @@ def test_export_batches_equal_the_build_batches(exported, built_dataset, tmp_pat
         build, export = FetchCarryDataset(built_dataset, "train", context_regions), open_split(exported, "train",
                                                                                              context_regions)
         assert isinstance(export, ExportDataset) and export.samples == build.samples
-        vocab = prepare_vocabulary(tmp_path, [s["instruction"] for s in build.samples], None, 200, True)
+        vocab = prepare_vocabulary(tmp_path, [s["instruction"] for s in build.samples], TRAIN_SPLIT_VOCAB, 200,
+                                   True)
         tokenize = make_tokenize(load_tokenizer(vocab, 16))
         for step in range(3):
             indices = batch_indices(step, 8, len(build), seed=0)
@@ -160,7 +161,7 @@ def test_export_batches_equal_the_build_batches(exported, built_dataset, tmp_pat
 
 def test_train_on_the_export_equals_training_on_the_build(exported, built_dataset, tmp_path):
     flags = ["--steps", "4", "--eval-every", "2", "--hidden", "32", "--layers", "2", "--heads", "2",
-             "--context-regions", "4", "--max-tokens", "16", "--lr", "1e-3"]
+             "--context-regions", "4", "--max-tokens", "16", "--lr", "1e-3", "--seeds", "1"]
     for name, data in (("build", built_dataset), ("export", exported)):
         assert main(["train", str(data), "--run-dir", str(tmp_path / name), *flags]) == 0
     a, b = (json.loads((tmp_path / name / "seed-0" / "metrics.json").read_text()) for name in ("build", "export"))

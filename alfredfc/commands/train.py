@@ -1,4 +1,4 @@
-"""Train SHeFU, its ablations or the extended-TDU baseline on a built ALFRED-fc dataset (one or more seeds)."""
+"""Train SHeFU, its ablations or the extended-TDU baseline on a built ALFRED-fc dataset (five seeds by default)."""
 
 from __future__ import annotations
 
