@@ -107,6 +107,10 @@ def test_region_side_and_instruction_partner_options():
     destination = SampleConfig(region_negative="destination")
     seen = check_labels(pairs, _make(pairs, 300, config=destination), destination)
     assert seen["region", (1, 0)] > 0 and seen["region", (0, 1)] == 0
+    # a build recorded before these keys existed is read with the rules it was made with
+    assert SampleConfig.of_build({}).region_sides() == ((0, 1), (1, 0))
+    assert SampleConfig.of_build({}).instruction_partners == "disjoint-types"
+    assert SampleConfig.of_build({"region_negative": "target", "instruction_partners": "other-type-pair"}) == SampleConfig()
     with pytest.raises(ValueError, match="region_negative"):
         SampleConfig(region_negative="receptacle")
     with pytest.raises(ValueError, match="instruction_partners"):

@@ -41,6 +41,8 @@ from alfredfc.recipe import section_values
 NEGATIVE_KINDS = ("region", "instruction", "both")
 REGION_NEGATIVE_SIDES = ("target", "destination", "either")
 INSTRUCTION_PARTNERS = ("other-type-pair", "disjoint-types")
+# how builds made negatives before region_negative and instruction_partners were recipe keys
+EARLIER_RULES = {"region_negative": "either", "instruction_partners": "disjoint-types"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,6 +142,12 @@ class SampleConfig:
         if "negative_kinds" in values:
             values["negative_kinds"] = {str(k): float(v) for k, v in values["negative_kinds"].items()}
         return cls(**values)
+
+    @classmethod
+    def of_build(cls, section: Mapping) -> SampleConfig:
+        """The rules a finished build was made with, from its manifest's ``[samples]``: a build whose recipe lacks
+        a key predates it and followed ``EARLIER_RULES``, so checking it by today's defaults would be wrong."""
+        return cls.from_recipe({**EARLIER_RULES, **section})
 
 
 def sample_id(episode: str, repeat_idx: int, instruction_episode: str, target_region: int,

@@ -46,7 +46,7 @@ def validate_export(root: Path) -> list[str]:
     problems += [p.replace("the manifest", EXPORT_JSON) for p in check_files(root, meta, present)]
     problems += check_card(root, meta)
     try:
-        config = SampleConfig.from_recipe(meta["build"]["recipe"]["samples"])
+        config = SampleConfig.of_build(meta["build"]["recipe"]["samples"])
         expected = export_features(meta["features_dtype"], meta["context_regions"]).arrow_schema
     except (KeyError, TypeError, ValueError) as error:
         return problems + [f"{EXPORT_JSON}: build recipe, features_dtype or context_regions not usable ({error!r})"]

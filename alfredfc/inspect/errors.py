@@ -87,7 +87,7 @@ def error_rows(contents: Contents, split: str, predictions: list[Prediction], ti
     """The CSV rows (dicts) of every (sample, mode) error, in sample order."""
     samples = {row["sample_id"]: row for row in contents.samples[split]}
     pairs = contents.pair_by_episode()
-    config = SampleConfig.from_recipe((contents.manifest.get("recipe") or {}).get("samples", {}))
+    config = SampleConfig.of_build((contents.manifest.get("recipe") or {}).get("samples", {}))
     tables = RegionTables(contents.root, config.positive_iou)
     rows = []
     for prediction in predictions:

@@ -55,7 +55,7 @@ def resplit(out: Path, seed: int, sizes: tuple[int, int, int] | None = None,
     recipe = split_recipe(contents.manifest.get("recipe", {}), seed, sizes, group_by)
     iou = np.asarray(load_region_array(out, "iou"))
     result = make_splits(pair_candidates(contents.pairs, iou), SplitConfig.from_recipe(recipe.get("split", {})),
-                         SampleConfig.from_recipe(recipe.get("samples", {})), seed)
+                         SampleConfig.of_build(recipe.get("samples", {})), seed)
     previous = _archive_previous(out)
     write_samples(out, result)
     if (out / "rejects.jsonl").is_file():

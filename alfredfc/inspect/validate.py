@@ -352,7 +352,7 @@ def validate_dataset(out: Path) -> list[str]:
     problems = [f"manifest.json: missing key {key!r}" for key in MANIFEST_KEYS if key not in manifest]
     problems += check_files(out, manifest)
     try:
-        config = SampleConfig.from_recipe((manifest.get("recipe") or {}).get("samples", {}))
+        config = SampleConfig.of_build((manifest.get("recipe") or {}).get("samples", {}))
     except (TypeError, ValueError) as error:
         return problems + [f"manifest.json: recipe [samples] is not usable ({error})"]
     tables = {}
