@@ -32,6 +32,8 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("rank", "rank", "rank all target x destination candidate pairs of one scene for an instruction"),
 ]
 
+RESUMABLE = ("build", "merge", "demo", "detector", "train")  # commands whose rerun picks up where they stopped
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="alfredfc", description=__doc__.splitlines()[0])
@@ -52,6 +54,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `alfredfc stats OUT | head`: the reader left, which is not an error
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: what is finished is kept, no traceback
+        hint = "; rerun the same command to resume" if args.command in RESUMABLE else ""
+        print(f"alfredfc {args.command}: interrupted{hint}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -11,11 +11,13 @@ and is rejected as 'bad_frame_size'.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from alfredfc.alfred.files import decode_image, read_input
 from alfredfc.alfred.records import FRAME_SIZE, Episode, EpisodeError
 
 RAW_IMAGES = "raw_images"
@@ -43,30 +45,25 @@ def frame_path(episode: Episode, image_index: int) -> Path:
 
 
 def load_frame(path: Path) -> np.ndarray:
-    """HxWx3 uint8 RGB at 300x300; 'missing_frame', 'bad_frame' (empty/corrupt), 'bad_frame_size' (not square)."""
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise EpisodeError("missing_frame", f"{path}: no such file") from None
-    except OSError as error:
-        raise EpisodeError("bad_frame", f"{path}: cannot be read ({error.strerror or error})") from None
-    if not data:
-        raise EpisodeError("bad_frame", f"{path}: the file is empty")
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise EpisodeError("bad_frame", f"{path}: not a decodable image")
-    height, width = image.shape[:2]
-    if height != width:
-        raise EpisodeError("bad_frame_size", f"{path}: {width}x{height} is not square, cannot align with 300x300 masks")
-    if height != FRAME_SIZE:
+    """HxWx3 uint8 RGB at 300x300; 'missing_frame', 'bad_frame' (not a readable file, empty, corrupt, not a colour
+    image of its extension's kind), 'bad_frame_size' (not square)."""
+    image = decode_image(read_input(path, "missing_frame", "bad_frame"), path, "bad_frame", "bad_frame_size")
+    if image.shape[0] != FRAME_SIZE:
         image = cv2.resize(image, (FRAME_SIZE, FRAME_SIZE), interpolation=cv2.INTER_AREA)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 def _existing_frame(image_name: str, directory: Path) -> Path | None:
+    """The first candidate name that is there (whatever it is: load_frame says what is wrong with it); an
+    unreadable directory is a 'bad_frame' rather than frames that seem missing."""
     stem = Path(image_name).stem
     for extension in FRAME_EXTENSIONS:
         candidate = directory / (stem + extension)
-        if candidate.is_file():
-            return candidate
+        try:
+            os.lstat(candidate)
+        except (FileNotFoundError, NotADirectoryError):
+            continue
+        except OSError as error:
+            raise EpisodeError("bad_frame", f"{directory}: cannot be read ({error.strerror or error})") from None
+        return candidate
     return None

@@ -55,6 +55,7 @@ class Episode:
     alfred_split: str
     task_dir: str
     trial_dir: str
+    task_id: str  # the JSON's own trial id: two folders holding one trial share it
     task_type: str
     scene: int  # scene_num
     traj_path: Path

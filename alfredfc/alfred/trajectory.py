@@ -2,7 +2,9 @@
 
 Reasons: 'unreadable' (the file cannot be read), 'bad_json' (not JSON or not an object), 'no_plan' (no plan or
 no images: ALFRED's test files), 'missing_key' / 'bad_value' (a field the toolkit reads is absent or of the wrong
-type), 'bad_mask' (an interaction mask that is not a list of runs), 'no_annotations' (no turk annotation).
+type, or an image's low_idx outside the plan), 'bad_text' (a string that is not text: a lone UTF-16 surrogate such
+as JSON's "\\ud83d" cannot be written as UTF-8), 'bad_mask' (an interaction mask that is not a list of runs),
+'no_annotations' (no turk annotation), 'empty_instruction' (a task_desc that is empty or only whitespace).
 Messages name the file and the JSON path of the problem.
 """
 
@@ -12,6 +14,7 @@ import json
 import re
 from pathlib import Path
 
+from alfredfc.alfred.files import read_input
 from alfredfc.alfred.records import Annotation, Episode, EpisodeError, Interaction
 
 _INSTANCE_SUFFIX = re.compile(r"_\d+$")
@@ -26,10 +29,7 @@ def object_type(object_id: str) -> str:
 
 
 def read_episode(traj_path: Path, alfred_split: str, task_dir: str, trial_dir: str) -> Episode:
-    try:
-        raw = Path(traj_path).read_bytes()
-    except OSError as error:
-        raise EpisodeError("unreadable", f"{traj_path}: {error.strerror or error}") from None
+    raw = read_input(traj_path, "missing_json", "unreadable")
     return parse_episode(raw, Path(traj_path), alfred_split, task_dir, trial_dir)
 
 
@@ -49,7 +49,8 @@ def parse_episode(raw: bytes, traj_path: Path, alfred_split: str, task_dir: str,
     if not images or not low_actions:
         raise EpisodeError("no_plan", f"{traj_path}: the plan has {len(low_actions)} low actions, {len(images)} images")
     image_names = tuple(read.field(image, "image_name", str, f"images[{k}]") for k, image in enumerate(images))
-    blocks = _image_blocks([read.field(image, "low_idx", int, f"images[{k}]") for k, image in enumerate(images)], read)
+    blocks = _image_blocks([read.field(image, "low_idx", int, f"images[{k}]") for k, image in enumerate(images)],
+                           len(low_actions), read)
     pddl = read.field(data, "pddl_params", dict)
     scene = read.field(data, "scene", dict)
     return Episode(
@@ -57,6 +58,7 @@ def parse_episode(raw: bytes, traj_path: Path, alfred_split: str, task_dir: str,
         alfred_split=alfred_split,
         task_dir=task_dir,
         trial_dir=trial_dir,
+        task_id=read.field(data, "task_id", str),
         task_type=read.field(data, "task_type", str),
         scene=read.field(scene, "scene_num", int, "scene"),
         traj_path=traj_path,
@@ -89,7 +91,17 @@ class _Reader:
         # bool is a subclass of int: a JSON true where a number belongs is a bad value, not 1.
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
             raise EpisodeError("bad_value", f"{self.traj_path}: {path} is {value!r:.60}, not {kind.__name__}")
+        if kind is str:
+            self.text(value, path)
         return value
+
+    def text(self, value: str, where: str) -> None:
+        """Strings go into UTF-8 files: one holding a lone surrogate (JSON "\\ud83d") would fail the write."""
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError as error:
+            raise EpisodeError("bad_text", f"{self.traj_path}: {where} holds a lone UTF-16 surrogate "
+                                           f"({value[error.start]!r} at character {error.start}), not text") from None
 
     def ints(self, obj, key: str, count: int, where: str) -> tuple[int, ...]:
         values = self.field(obj, key, list, where)
@@ -98,11 +110,15 @@ class _Reader:
         return tuple(values)
 
 
-def _image_blocks(low_indices: list[int], read: _Reader) -> dict[int, tuple[int, int]]:
+def _image_blocks(low_indices: list[int], n_actions: int, read: _Reader) -> dict[int, tuple[int, int]]:
     """low_idx -> (first, last) image index. Images must be in plan order (low_idx never decreasing), so each low
-    action's frames form one block whose first frame precedes the action."""
+    action's frames form one block whose first frame precedes the action; an image of no low action would take
+    frames from the block they belong to."""
     blocks: dict[int, tuple[int, int]] = {}
     for image_index, low_idx in enumerate(low_indices):
+        if not 0 <= low_idx < n_actions:
+            raise EpisodeError("bad_value", f"{read.traj_path}: images[{image_index}].low_idx is {low_idx}, outside "
+                                            f"the plan's {n_actions} low actions")
         if image_index and low_idx < low_indices[image_index - 1]:
             raise EpisodeError("bad_value", f"{read.traj_path}: images[{image_index}] is out of plan order (low_idx)")
         blocks[low_idx] = (blocks.get(low_idx, (image_index,))[0], image_index)
@@ -150,7 +166,13 @@ def _annotations(data: dict, read: _Reader) -> tuple[Annotation, ...]:
         votes = read.field(ann, "votes", list, where)
         if not all(isinstance(text, str) for text in high_descs):
             raise EpisodeError("bad_value", f"{read.traj_path}: {where}.high_descs holds a non-string")
+        for k, text in enumerate(high_descs):
+            read.text(text, f"{where}.high_descs[{k}]")
         if not all(isinstance(vote, int) and not isinstance(vote, bool) for vote in votes):
             raise EpisodeError("bad_value", f"{read.traj_path}: {where}.votes holds a non-integer")
-        annotations.append(Annotation(repeat_idx, read.field(ann, "task_desc", str, where), tuple(high_descs), tuple(votes)))
+        task_desc = read.field(ann, "task_desc", str, where)
+        if not task_desc.strip():
+            raise EpisodeError("empty_instruction", f"{read.traj_path}: {where}.task_desc is {task_desc!r:.20}, "
+                                                    "no instruction")
+        annotations.append(Annotation(repeat_idx, task_desc, tuple(high_descs), tuple(votes)))
     return tuple(annotations)

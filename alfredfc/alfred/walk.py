@@ -8,8 +8,9 @@ holding ``full_2.1.0/`` and/or ``json_2.1.0/``; per split, full_2.1.0 (which has
 
 Walk-level reasons, on top of those of trajectory/pairs/frames: 'unreadable' (a directory or file that cannot be
 listed or read, symlink loops included), 'missing_json' (a trial directory without traj_data.json),
-'task_type_mismatch' (the JSON's task_type is not the one in the directory name), 'duplicate_trial' (a trial id
-already seen under another task or split directory; the first in episode-id order is kept), 'external_symlink'
+'task_type_mismatch' (the JSON's task_type is not the one in the directory name), 'duplicate_trial' (the JSON's
+task_id was already read from another folder, whatever the folders are called; the first usable one in episode-id
+order is kept), 'external_symlink'
 (the trial directory, its traj_data.json, raw_images/ or one of the pair's frames resolves outside the root: a link
 that leaves the root is not followed unless ``follow_external_symlinks`` asks for it).
 """
@@ -18,11 +19,11 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from alfredfc.alfred.files import read_input
 from alfredfc.alfred.frames import frame_path, frames_dir, load_frame
 from alfredfc.alfred.pairs import find_pair
 from alfredfc.alfred.records import Episode, EpisodeError, PickPlacePair
@@ -96,14 +97,20 @@ def walk_episodes(
         (c for split in splits if split in split_dirs for c in _candidates(split, split_dirs[split], task_types)),
         key=lambda c: c.episode_id,
     )
-    trial_counts = Counter(c.trial_dir for c in candidates)
-    seen_trials: set[str] = set()
+    first_read: dict[str, Path] = {}  # task_id -> the traj_data.json it was first read from
     for candidate in candidates:
-        if trial_counts[candidate.trial_dir] > 1 and candidate.trial_dir in seen_trials:
-            yield _rejected(candidate, "duplicate_trial", f"{candidate.trial_path}: trial id already seen in this walk")
-            continue
-        seen_trials.add(candidate.trial_dir)
-        yield _scan(candidate, check_frames, inside)
+        try:
+            scan = _scan(candidate, check_frames, inside)
+        except OSError as error:  # a file the checks above did not foresee: still this episode's fault only
+            scan = _rejected(candidate, "unreadable", f"{error.filename or candidate.trial_path}: "
+                                                      f"{error.strerror or error}")
+        task_id = scan.episode.task_id if scan.status == "ok" else None  # a reject keeps its own reason
+        if task_id in first_read:
+            scan = _rejected(candidate, "duplicate_trial", f"{scan.traj_path}: task_id {task_id!r} was already read "
+                             f"from {first_read[task_id]}", scan.episode, scan.traj_sha256)
+        elif task_id is not None:
+            first_read[task_id] = scan.traj_path
+        yield scan
 
 
 def _candidates(split: str, split_dir: Path, task_types: tuple[str, ...]) -> list[_Candidate]:
@@ -151,17 +158,15 @@ def _scan(candidate: _Candidate, check_frames: bool, inside: Path | None) -> Epi
     if candidate.listing_error:
         return _rejected(candidate, "unreadable", candidate.listing_error)
     traj_path = candidate.trial_path / TRAJ_FILE
-    if not candidate.trial_path.is_dir():
+    if not os.path.isdir(candidate.trial_path):
         return _rejected(candidate, "unreadable", f"{candidate.trial_path}: not a directory (broken link or loop?)")
     external = _outside((candidate.trial_path, traj_path), inside)
     if external:
         return _rejected(candidate, "external_symlink", external)
     try:
-        raw = traj_path.read_bytes()
-    except FileNotFoundError:
-        return _rejected(candidate, "missing_json", f"{traj_path}: no such file")
-    except OSError as error:
-        return _rejected(candidate, "unreadable", f"{traj_path}: {error.strerror or error}")
+        raw = read_input(traj_path, "missing_json", "unreadable")
+    except EpisodeError as error:
+        return _rejected(candidate, error.reason, error.message)
     sha256 = hashlib.sha256(raw).hexdigest()
     episode = None
     try:
@@ -175,8 +180,8 @@ def _scan(candidate: _Candidate, check_frames: bool, inside: Path | None) -> Epi
                                                   (pair.target_image, pair.destination_image)], inside)
     if external:
         return _rejected(candidate, "external_symlink", external, episode, sha256)
-    frames_present = all(
-        (frames_dir(episode) / name).is_file() for name in (pair.target_image, pair.destination_image)
+    frames_present = all(  # os.path.isfile, unlike Path.is_file, never raises (an unreadable raw_images/)
+        os.path.isfile(frames_dir(episode) / name) for name in (pair.target_image, pair.destination_image)
     )
     status, message = "ok", ""
     if check_frames:

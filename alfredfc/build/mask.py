@@ -21,6 +21,7 @@ Two ways to find them:
 from __future__ import annotations
 
 import json
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from alfredfc.alfred.files import decode_image, read_input
 from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.records import EpisodeError, PickPlacePair
 from alfredfc.alfred.rle import decode_rle
@@ -59,6 +61,7 @@ class MaskInputs:
     instance_mask: np.ndarray | None = None  # replay instance mask of the after-place frame, as cv2.imread gives it
     color_to_object_id: dict[tuple[int, int, int], str] | None = None
     placed_object_id: str | None = None  # the PutObject's objectId
+    receptacle_id: str | None = None  # its receptacleObjectId: shown by the frame's instance mask when it fits
     source: str = ""  # what these frames are (episode or file), for error messages
 
 
@@ -71,7 +74,8 @@ class MaskedFrame:
 
 
 def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs:
-    """The frames the masking needs, read from the episode folder; replay data when both of its files exist.
+    """The frames the masking needs, read from the episode folder; replay data when the episode was replayed
+    (``instance_masks/`` or ``augmented_traj_data.json`` is there: then both files must be usable).
 
     Frames used: the PickupObject block's first and last, the PutObject block's first and last. The replay
     instance mask is ``instance_masks/<stem of the after-place frame>.png``.
@@ -80,7 +84,7 @@ def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs
     after_place_stem = Path(episode.image_names[pair.put.last_image]).stem
     instance_path = episode.episode_dir / INSTANCE_MASKS_DIR / f"{after_place_stem}.png"
     augmented_path = episode.episode_dir / AUGMENTED_TRAJ
-    replay = use_replay and instance_path.is_file() and augmented_path.is_file()
+    replay = use_replay and (os.path.lexists(instance_path.parent) or os.path.lexists(augmented_path))
     return MaskInputs(
         after_place=load_frame(frame_path(episode, pair.put.last_image)),
         put_block_first=load_frame(frame_path(episode, pair.put.first_image)),
@@ -91,7 +95,8 @@ def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs
         instance_mask=read_instance_mask(instance_path) if replay else None,
         color_to_object_id=read_color_to_object_id(augmented_path) if replay else None,
         placed_object_id=pair.put.object_id,
-        source=str(episode.episode_dir),
+        receptacle_id=pair.put.receptacle_id,
+        source=str(instance_path if replay else episode.episode_dir),
     )
 
 
@@ -113,7 +118,9 @@ def mask_placed_object(inputs: MaskInputs, fill: str = "zeros") -> MaskedFrame:
 def replay_mask(inputs: MaskInputs) -> np.ndarray:
     """Pixels of the instance mask whose colour maps to ``placed_object_id``, resized nearest to the frame size.
 
-    An empty mask is returned as is: the object is then not visible in the after-place frame.
+    An empty mask is returned as is (the object is then not visible in the after-place frame), but only from an
+    instance mask that shows the receptacle the PutObject mask shows: one that does not is not this frame's
+    ('bad_instance_mask'), and masking with it would leave the placed object in the image.
     """
     if inputs.color_to_object_id is None or inputs.placed_object_id is None:
         raise ValueError(f"{inputs.source}: an instance mask needs color_to_object_id and placed_object_id")
@@ -123,11 +130,19 @@ def replay_mask(inputs: MaskInputs) -> np.ndarray:
                            f"{inputs.source}: no instance colour has objectID {inputs.placed_object_id}")
     height, width = inputs.after_place.shape[:2]
     instance = inputs.instance_mask
-    if instance.ndim != 3 or instance.shape[2] != 3:
-        raise EpisodeError("bad_instance_mask", f"{inputs.source}: instance mask shape {instance.shape} is not HxWx3")
     if instance.shape[:2] != (height, width):
         instance = cv2.resize(instance, (width, height), interpolation=cv2.INTER_NEAREST)
-    mask = np.zeros((height, width), dtype=bool)
+    mask = _colour_pixels(instance, colors)
+    if inputs.receptacle_id is not None:
+        shown = [c for c, object_id in inputs.color_to_object_id.items() if object_id == inputs.receptacle_id]
+        if not _colour_pixels(instance, shown).any():
+            raise EpisodeError("bad_instance_mask", f"{inputs.source}: no pixel has the colour of the receptacle "
+                                                    f"{inputs.receptacle_id} (not this frame's instance mask?)")
+    return mask
+
+
+def _colour_pixels(instance: np.ndarray, colors) -> np.ndarray:
+    mask = np.zeros(instance.shape[:2], dtype=bool)
     for color in colors:
         mask |= np.all(instance == np.asarray(color, dtype=instance.dtype), axis=2)
     return mask
@@ -198,13 +213,12 @@ def fill_region(image: np.ndarray, mask: np.ndarray, fill: str = "zeros") -> np.
 def read_color_to_object_id(augmented_traj_path: Path) -> dict[tuple[int, int, int], str]:
     """``scene.color_to_object_type`` of an ``augmented_traj_data.json``: ``{(r, g, b): objectID}``."""
     path = Path(augmented_traj_path)
+    raw = read_input(path, "missing_replay", "bad_replay")
     try:
-        data = json.loads(path.read_bytes())
+        data = json.loads(raw)
         table = data["scene"]["color_to_object_type"]
         items = table.items()
-    except FileNotFoundError:
-        raise EpisodeError("missing_replay", f"{path}: no such file") from None
-    except (ValueError, KeyError, TypeError, AttributeError) as error:
+    except (ValueError, RecursionError, KeyError, TypeError, AttributeError) as error:
         raise EpisodeError("bad_replay", f"{path}: no scene.color_to_object_type table ({error!r})") from None
     colors = {}
     for key, value in items:
@@ -217,11 +231,9 @@ def read_color_to_object_id(augmented_traj_path: Path) -> dict[tuple[int, int, i
 
 
 def read_instance_mask(path: Path) -> np.ndarray:
-    """An instance mask PNG as cv2.imread gives it (the channel order of the colour keys), HxWx3 uint8."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise EpisodeError("bad_instance_mask", f"{path}: missing or not a decodable image")
-    return image
+    """An instance mask PNG as cv2.imread gives it (the channel order of the colour keys), HxWx3 uint8, square
+    (this is the one place its shape is checked); 'missing_replay' or 'bad_instance_mask' naming the file."""
+    return decode_image(read_input(path, "missing_replay", "bad_instance_mask"), path, "bad_instance_mask")
 
 
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))

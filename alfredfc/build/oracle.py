@@ -7,6 +7,7 @@ of what a detector could find, and a test aid whose regions are known exactly.
 from __future__ import annotations
 
 from collections.abc import Sequence
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,10 +33,8 @@ def replay_files(episode_dir: Path, image_index: int) -> ReplayFiles | None:
     """The replay instance mask of one frame and the colour table, or None when the episode was not replayed."""
     mask_path = episode_dir / INSTANCE_MASKS / f"{image_index:09d}.png"
     table_path = episode_dir / AUGMENTED_TRAJ
-    if not mask_path.exists() and not table_path.exists():
+    if not os.path.lexists(mask_path.parent) and not os.path.lexists(table_path):
         return None
-    if not table_path.exists():
-        raise EpisodeError("missing_replay", f"{table_path}: instance masks exist but this file does not")
     return ReplayFiles(read_instance_mask(mask_path), read_color_to_object_id(table_path))
 
 
@@ -84,10 +83,10 @@ def oracle_boxes(pair: PickPlacePair, destination: ReplayFiles | None, placed_ob
     ``destination`` is the replay data the masking already read; only the target frame's mask is read here.
     """
     episode_dir = pair.episode.episode_dir
+    if destination is None:
+        raise EpisodeError("missing_replay", f"{episode_dir}: neither {INSTANCE_MASKS}/ nor {AUGMENTED_TRAJ} is "
+                                             "there; the oracle region source needs replayed episodes")
     target_mask = episode_dir / INSTANCE_MASKS / f"{pair.target_image_index:09d}.png"
-    if destination is None or not target_mask.exists():
-        raise EpisodeError("missing_replay", f"{episode_dir}: the oracle region source needs "
-                                             f"{INSTANCE_MASKS}/ and {AUGMENTED_TRAJ} (replayed episodes)")
     target = ReplayFiles(read_instance_mask(target_mask), destination.color_to_object_id)
     return (visible_objects(target, None, min_area, class_names),
             visible_objects(destination, placed_object_mask, min_area, class_names))

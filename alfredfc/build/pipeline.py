@@ -21,12 +21,14 @@ global, so its chunk files are the one-process build's) and writes ``.work/shard
 from __future__ import annotations
 
 import errno
+import fcntl
 import hashlib
 import io
 import json
 import os
 import shutil
 import time
+import zipfile
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -48,7 +50,7 @@ from alfredfc.build.mask import load_mask_inputs, mask_placed_object
 from alfredfc.build.samples import PairCandidates, SampleConfig
 from alfredfc.build.split import SplitConfig, make_splits
 from alfredfc.build.write import (
-    file_checksums, read_jsonl, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
+    file_checksums, read_jsonl, read_manifest, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
 from alfredfc.environment import build_environment
 
@@ -59,6 +61,8 @@ SHARD_MARKER = "shard.json"  # under OUT/.work of a shard build: written when al
 OUTPUT_ENTRIES = ("manifest.json", "pairs.jsonl", "rejects.jsonl", "samples", "regions", "images", WORK)
 REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")
 TARGET_FRAME, DESTINATION_FRAME = 0, 1
+BEYOND_LIMIT = "beyond_limit"  # the reject reason of usable episodes left out by --limit (not a fault: --strict passes)
+PAIR_STAGES = ("scan", "extract")  # rejects of these stages never became pairs; 'samples' rejects are pairs
 
 
 class BuildError(RuntimeError):
@@ -92,6 +96,10 @@ class BuildRequest:
     workers: int = 1  # threads of the extract stage; never changes the output
     follow_symlinks: bool = False  # read episodes through links that leave the ALFRED root
     shard: Shard | None = None  # run only this shard's chunks; the final files come from merge_shards
+
+    def __post_init__(self):
+        if self.limit is not None and self.limit < 1:
+            raise BuildError(f"--limit {self.limit}: must be at least 1 (leave it out to use every episode)")
 
 
 @dataclass(frozen=True)
@@ -129,8 +137,27 @@ class ExtractedPair:
 
 def build(request: BuildRequest) -> BuildSummary | ShardSummary:
     """Build (or resume, or find finished) the dataset of ``request``, or only its shard's chunks."""
-    with write_failures_as_build_errors(Path(request.out)):
+    with write_failures_as_build_errors(Path(request.out)), output_lock(Path(request.out)):
         return _build(request)
+
+
+@contextmanager
+def output_lock(out: Path):
+    """One writer per output folder: an exclusive flock on the folder itself (no lock file to leave behind), which
+    the OS drops when its holder dies, so a killed build never leaves it stuck; a second writer is refused."""
+    if os.path.lexists(out) and not out.is_dir():
+        raise BuildError(f"--out {out}: exists and is not a folder; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise BuildError(f"{out}: another alfredfc build or merge is writing into it; wait for it to end and "
+                             "rerun (a killed one holds no lock)") from None
+        yield
+    finally:
+        os.close(fd)
 
 
 @contextmanager
@@ -173,6 +200,8 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
     _check_strict(request, rejects)
     usable = [s for s in scans if s.status == "ok"]
     if request.limit is not None:
+        rejects += [_reject(s, "scan", BEYOND_LIMIT, f"{s.traj_path}: usable, past --limit {request.limit}")
+                    for s in usable[request.limit:]]
         usable = usable[: request.limit]
     if not usable:
         raise BuildError(f"{request.alfred_root}: no usable episode ({len(scans)} found, all rejected: "
@@ -195,7 +224,8 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
             _run_chunk(work, index, chunks[index], detector, recipe, seconds, pool)
     if shard is not None:
         write_json_atomic(work / SHARD_MARKER, {"build_key": key, "shard": [shard.index, shard.count],
-                                                "chunks": len(chunks), "source": source, "scan_rejects": rejects})
+                                                "chunks": len(chunks), "source": source, "scan_rejects": rejects,
+                                                "files": file_checksums(work, chunk_files(work, owned))})
         return ShardSummary(out, shard, len(owned), len(chunks), seconds, len(owned) - len(todo))
     return finish_build(request, key, len(chunks), source, rejects, seconds, len(chunks) - len(todo))
 
@@ -217,6 +247,9 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
     seconds["split+samples"] = time.perf_counter() - started
 
     rejects.sort(key=lambda r: (r["episode"], r["stage"]))
+    missed = coverage_problems(source["episodes"], pairs, rejects)
+    if missed:
+        raise BuildError(f"{out}: internal error, refusing to finish a build that would hide an episode: {missed[0]}")
     write_jsonl_atomic(out / "rejects.jsonl", rejects)
     recall = _recall(out, pairs, recipe)
     _check_strict(request, rejects)
@@ -230,6 +263,7 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
 
 def _check_strict(request: BuildRequest, rejects: list[dict]) -> None:
     """--strict: stop at the first stage that rejects an episode, before any more work is spent."""
+    rejects = [r for r in rejects if r["reason"] != BEYOND_LIMIT]
     if request.strict and rejects:
         reasons = dict(sorted(Counter(r["reason"] for r in rejects).items()))
         first = min(rejects, key=lambda r: r["episode"])
@@ -245,10 +279,10 @@ def build_key(request: BuildRequest) -> dict:
 
 def finished_build_matches(out: Path, key: dict) -> bool:
     """OUT holds a finished build of ``key``; leftover .work of a build killed while it cleaned up is removed."""
-    path = out / "manifest.json"
-    if not path.is_file():
+    try:
+        manifest = read_manifest(out)
+    except (FileNotFoundError, ValueError):  # none, or a broken one: not this finished build
         return False
-    manifest = json.loads(path.read_text(encoding="utf-8"))
     if manifest.get("build_key") != key:
         return False
     shutil.rmtree(out / WORK, ignore_errors=True)
@@ -259,7 +293,7 @@ def prepare_out(out: Path, key: dict, force: bool) -> None:
     """Refuse a non-empty folder that is not (a start of) this build, unless --force clears our entries from it."""
     out.mkdir(parents=True, exist_ok=True)
     state = out / WORK / "build.json"
-    same = state.is_file() and json.loads(state.read_text(encoding="utf-8")) == key
+    same = state.is_file() and _read_json_or_none(state) == key
     if not same and any(out.iterdir()):
         if not force:
             raise BuildError(f"{out}: not empty and not an unfinished build of this recipe and root; "
@@ -276,6 +310,13 @@ def prepare_out(out: Path, key: dict, force: bool) -> None:
         write_json_atomic(state, key)
 
 
+def _read_json_or_none(path: Path):
+    try:
+        return json.loads(path.read_bytes())
+    except ValueError:
+        return None
+
+
 def _remove_temporaries(out: Path) -> None:
     """The half-written files a killed build left (``*.tmp-<pid>``, ``regions/*.npy.tmp``): never part of OUT."""
     for path in sorted(out.rglob("*")):
@@ -285,6 +326,16 @@ def _remove_temporaries(out: Path) -> None:
 
 def _chunk_done(work: Path, index: int) -> bool:
     return (work / "chunks" / f"{index:06d}.json").is_file()
+
+
+def chunk_files(work: Path, chunks: Sequence[int]) -> list[str]:
+    """The files under ``work`` of the finished ``chunks``: arrays, metadata and destination images."""
+    names = []
+    for chunk in chunks:
+        names += [f"chunks/{chunk:06d}.npz", f"chunks/{chunk:06d}.json"]
+        names += sorted(p.relative_to(work).as_posix() for p in (work / "images").glob(f"{chunk:06d}-*")
+                        if ".tmp-" not in p.name)
+    return names
 
 
 # ---------------------------------------------------------------- extract, detect, label (per chunk)
@@ -355,6 +406,9 @@ def _extract_or_reject(scan: EpisodeScan, recipe: dict, class_names: Sequence[st
     except (cv2.error, ValueError) as error:  # frames or masks that decode but cannot be combined
         return _reject(scan, "extract", "extract_failed", f"{scan.traj_path.parent}: {type(error).__name__}: "
                        f"{str(error).strip()}")
+    except OSError as error:  # a read the checks of alfred.files did not foresee: this episode's fault only
+        return _reject(scan, "extract", "unreadable", f"{error.filename or scan.traj_path.parent}: "
+                       f"{error.strerror or error}")
 
 
 def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) -> ExtractedPair:
@@ -408,7 +462,24 @@ def _reject(scan: EpisodeScan, stage: str, reason: str, message: str) -> dict:
 
 def _chunk_metas(work: Path, n_chunks: int) -> Iterator[tuple[int, list[dict]]]:
     for index in range(n_chunks):
-        yield index, json.loads((work / "chunks" / f"{index:06d}.json").read_text(encoding="utf-8"))
+        path = work / "chunks" / f"{index:06d}.json"
+        try:
+            yield index, json.loads(path.read_text(encoding="utf-8"))
+        except ValueError as error:  # JSON or UTF-8
+            raise _corrupt_chunk(path, error) from None
+
+
+def _load_chunk(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as chunk:
+            return {name: chunk[name] for name in chunk.files}
+    except (ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
+        raise _corrupt_chunk(path, error) from None
+
+
+def _corrupt_chunk(path: Path, error: Exception) -> BuildError:
+    return BuildError(f"{path}: corrupt chunk ({type(error).__name__}: {error}); delete "
+                      f"{path.with_suffix('.json')} and rerun to rebuild it")
 
 
 def _assemble(out: Path, n_chunks: int, recipe: dict, progress: bool) -> tuple[list[dict], list[dict]]:
@@ -438,8 +509,7 @@ def _assemble(out: Path, n_chunks: int, recipe: dict, progress: bool) -> tuple[l
         by_chunk.setdefault(pair["chunk"], []).append((pair_index, pair))
     lines = []
     for index in tqdm(sorted(by_chunk), desc="assemble", unit="chunk", disable=not progress):
-        with np.load(work / "chunks" / f"{index:06d}.npz", allow_pickle=False) as chunk:
-            arrays = {name: chunk[name] for name in chunk.files}
+        arrays = _load_chunk(work / "chunks" / f"{index:06d}.npz")
         for pair_index, pair in by_chunk[index]:
             selected = arrays["slot"] == pair["slot"]
             n = int(selected.sum())
@@ -522,6 +592,18 @@ def _split_and_sample(out: Path, pairs: list[dict], recipe: dict):
                          SampleConfig.from_recipe(recipe["samples"]), int(recipe["seed"]))
     write_samples(out, result)
     return result
+
+
+def coverage_problems(episodes: int, pairs: Sequence[dict], rejects: Sequence[dict]) -> list[str]:
+    """The invariant that nothing is lost or hidden: each of the ``episodes`` episode folders the scan found is in
+    exactly one of pairs.jsonl and the scan/extract lines of rejects.jsonl (a 'samples' reject is about a pair)."""
+    ids = [p.get("episode") for p in pairs] + [r.get("episode") for r in rejects if r.get("stage") in PAIR_STAGES]
+    problems = [f"episode {e} is {n} times in pairs.jsonl and the scan/extract rejects"
+                for e, n in sorted(Counter(ids).items()) if n > 1]
+    if len(set(ids)) != episodes:
+        problems.append(f"pairs.jsonl and the scan/extract rejects hold {len(set(ids))} episodes, the scan found "
+                        f"{episodes}")
+    return problems
 
 
 def sample_rejects(pairs: list[dict], result) -> list[dict]:

@@ -20,11 +20,12 @@ from pathlib import Path
 
 from alfredfc.build.pipeline import (
     SHARD_MARKER, WORK, BuildError, BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key,
-    finish_build, finished_build_matches, prepare_out, summary_from_manifest, write_failures_as_build_errors,
+    chunk_files, finish_build, finished_build_matches, output_lock, prepare_out, summary_from_manifest, write_failures_as_build_errors,
 )
-from alfredfc.build.write import write_json_atomic
+from alfredfc.build.write import sha256_file, write_json_atomic
 from alfredfc.torchrun import torchrun_ranks
 
+MARKER_KEYS = ("build_key", "shard", "chunks", "source", "scan_rejects", "files")
 # detector.json entries that may differ between shards without changing their regions
 RUN_ONLY_DETECTOR_KEYS = ("torch_threads",)
 # the ranks wait at a barrier while the slowest shard detects: torch's default 30 minutes would end a large build
@@ -42,7 +43,7 @@ def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, str
     key = _check_shards(shard_dirs, markers)
     request = BuildRequest(alfred_root=Path(key["alfred_root"]), out=out, recipe=key["recipe"], limit=key["limit"],
                            force=force, strict=strict, progress=progress, follow_symlinks=key["follow_symlinks"])
-    with write_failures_as_build_errors(out):
+    with write_failures_as_build_errors(out), output_lock(out):
         if finished_build_matches(out, key):
             return summary_from_manifest(out)
         prepare_out(out, key, force)
@@ -63,9 +64,13 @@ def _read_marker(shard_dir: Path) -> dict:
         raise BuildError(f"{shard_dir}: not a finished shard build (no {WORK}/{SHARD_MARKER}); rerun its "
                          "`alfredfc build --num-shards N --shard-index I` command to finish it")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        marker = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise BuildError(f"{path}: not a shard marker ({error})") from error
+    missing = [k for k in MARKER_KEYS if not isinstance(marker, dict) or k not in marker]
+    if missing:
+        raise BuildError(f"{path}: not a shard marker (no {', '.join(missing)})")
+    return marker
 
 
 def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
@@ -85,12 +90,30 @@ def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
         raise BuildError(f"shards {found}: need each of shards 0..{count - 1} of {count} exactly once")
     for shard_dir, marker in zip(shard_dirs, markers):
         index, count = marker["shard"]
+        work = shard_dir / WORK
         for chunk in range(index, marker["chunks"], count):
             for suffix in (".json", ".npz"):
-                if not (shard_dir / WORK / "chunks" / f"{chunk:06d}{suffix}").is_file():
+                if not (work / "chunks" / f"{chunk:06d}{suffix}").is_file():
                     raise BuildError(f"{shard_dir}: chunk {chunk:06d}{suffix} of shard {index} is missing; rerun "
                                      "that shard's build command")
+        _check_chunk_files(work, marker, chunk_files(work, range(index, marker["chunks"], count)))
     return key
+
+
+def _check_chunk_files(work: Path, marker: dict, names: list[str]) -> None:
+    """The shard's chunk files are those its marker signed, byte for byte: nothing is merged from a changed or
+    truncated chunk."""
+    signed = marker.get("files")
+    if not isinstance(signed, dict):
+        raise BuildError(f"{work / SHARD_MARKER}: lists no chunk checksums (made by an older alfredfc); delete it "
+                         "and rerun that shard's build command")
+    for name in sorted(set(names) | set(signed)):
+        redo = f"delete {work / 'chunks' / Path(name).name[:6]}.json and rerun that shard's build command"
+        if name not in signed or not (work / name).is_file():
+            where = "not listed in" if name not in signed else "missing, but listed in"
+            raise BuildError(f"{work / name}: {where} {SHARD_MARKER}; {redo}")
+        if sha256_file(work / name) != signed[name]:
+            raise BuildError(f"{work / name}: sha256 differs from {SHARD_MARKER} (changed or truncated); {redo}")
 
 
 def _gather_chunks(source: Path, work: Path, chunks: range) -> None:
@@ -149,7 +172,7 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
         if finished_build_matches(out, build_key(request)):
             return summary_from_manifest(out)
         if rank == 0:
-            with write_failures_as_build_errors(out):
+            with write_failures_as_build_errors(out), output_lock(out):
                 prepare_out(out, build_key(request), request.force)
         dist.barrier()
         shard_dirs = [out / WORK / "shards" / f"{r:05d}-of-{world:05d}" for r in range(world)]

@@ -72,14 +72,14 @@ def write_npy_atomic(path: Path, array: np.ndarray) -> None:
 def read_jsonl(path: Path) -> list[dict]:
     """Every line of a JSONL file; a malformed line raises ValueError naming the file and line."""
     rows = []
-    with open(path, encoding="utf-8") as f:
+    with open(path, "rb") as f:
         for number, line in enumerate(f, start=1):
             if not line.strip():
                 continue
             try:
                 rows.append(json.loads(line))
-            except json.JSONDecodeError as error:
-                raise ValueError(f"{path}:{number}: not valid JSON ({error.msg})") from None
+            except ValueError as error:  # JSON or UTF-8
+                raise ValueError(f"{path}:{number}: not valid JSON ({error})") from None
     return rows
 
 
@@ -106,5 +106,10 @@ def read_manifest(out: Path) -> dict:
     path = out / "manifest.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no manifest: {out} is not a finished alfredfc build")
-    with open(path, encoding="utf-8") as f:
-        return json.load(f)
+    try:
+        manifest = json.loads(path.read_bytes())
+    except ValueError as error:  # truncated or not UTF-8
+        raise ValueError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path}: the top level is {type(manifest).__name__}, not an object")
+    return manifest

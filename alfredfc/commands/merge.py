@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         summary = merge_shards(args.out, args.shards, force=args.force, strict=args.strict)
-    except (BuildError, FileNotFoundError) as error:
+    except (BuildError, OSError) as error:
         print(f"alfredfc merge: error: {error}", file=sys.stderr)
         return 1
     print(format_summary(summary))

@@ -17,8 +17,11 @@ import numpy as np
 from alfredfc.build.pipeline import sample_rejects, pair_candidates, write_samples
 from alfredfc.build.samples import SampleConfig
 from alfredfc.build.split import SplitConfig, SplitResult, make_splits
-from alfredfc.build.write import file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic
+from alfredfc.build.write import (
+    file_checksums, read_manifest, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
+)
 from alfredfc.inspect.contents import SPLITS, load_contents, load_region_array, samples_path
+from alfredfc.inspect.validate import check_files
 
 HISTORY_DIR = "history"
 SPLIT_STAGE = "samples"  # the rejects.jsonl stage that depends on the split
@@ -47,10 +50,23 @@ def _archive_previous(out: Path) -> Path:
     return target
 
 
+def refuse_if_corrupt(out: Path, action: str) -> None:
+    """ValueError naming the first file that fails the manifest's checksums (and how many do)."""
+    problems = check_files(out, read_manifest(out))
+    if problems:
+        raise ValueError(f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else "")
+                         + f": refusing to {action} a dataset that fails its checksums; "
+                           f"`alfredfc validate {out}` lists every problem")
+
+
 def resplit(out: Path, seed: int, sizes: tuple[int, int, int] | None = None,
             group_by: str | None = None) -> tuple[SplitResult, Path]:
-    """Re-split ``out`` in place; returns the new split and the folder the previous one was copied to."""
+    """Re-split ``out`` in place; returns the new split and the folder the previous one was copied to.
+
+    A dataset whose files fail the manifest's checksums is refused (ValueError): re-signing it would launder the
+    corruption into a dataset that validates."""
     out = Path(out)
+    refuse_if_corrupt(out, "re-split and re-sign")
     contents = load_contents(out)
     recipe = split_recipe(contents.manifest.get("recipe", {}), seed, sizes, group_by)
     iou = np.asarray(load_region_array(out, "iou"))

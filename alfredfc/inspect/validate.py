@@ -342,6 +342,24 @@ def _check_counts(manifest: dict, samples: dict[str, list[dict]]) -> list[str]:
     return problems
 
 
+def check_coverage(out: Path, manifest: dict, pairs: list[dict]) -> list[str]:
+    """Every episode the build's scan found is in exactly one of pairs.jsonl and the scan/extract rejects."""
+    from alfredfc.build.pipeline import coverage_problems
+
+    episodes = (manifest.get("source") or {}).get("episodes")
+    try:
+        rejects = read_jsonl(out / "rejects.jsonl")
+    except FileNotFoundError:
+        return ["rejects.jsonl: missing"]
+    except ValueError as error:
+        return [f"rejects.jsonl: {error}"]
+    if not _type_ok(episodes, int):
+        return ["manifest.json: source.episodes is missing or not an integer"]
+    problems = coverage_problems(episodes, [p for p in pairs if isinstance(p, dict)],
+                                 [r for r in rejects if isinstance(r, dict)])
+    return [f"rejects.jsonl: {problem}" for problem in problems]
+
+
 def validate_dataset(out: Path) -> list[str]:
     """Every problem found in ``out``; an empty list means the output is sound."""
     out = Path(out)
@@ -369,6 +387,7 @@ def validate_dataset(out: Path) -> list[str]:
     problems += found
     pairs = tables["pairs.jsonl"]
     samples = {split: tables[samples_path(Path(""), split).as_posix()] for split in SPLITS}
+    problems += check_coverage(out, manifest, pairs)
     problems += check_pairs(out, pairs, arrays)
     problems += check_samples(pairs, samples, arrays, config)
     problems += check_splits(pairs, samples, manifest, config)
