@@ -1,32 +1,80 @@
 """Bad inputs: a root with one fault planted in each of many episodes builds, rejects exactly those episodes with
-the right reason, and gives the other episodes byte for byte what a build of the root without them gives."""
+the right reason and a message naming the file, and gives the other episodes byte for byte what a build of the
+root without them gives; every episode folder ends in exactly one of pairs.jsonl and rejects.jsonl. Faults of the
+build's own use (limits, the output folder, two writers, Ctrl-C) and of finished datasets under split and merge
+are refusals with one line and a non-zero exit."""
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
-from alfredfc.alfred.walk import EpisodeScan, walk_episodes
+from alfredfc.alfred.walk import ALL_SPLITS, EpisodeScan, walk_episodes
+from alfredfc.build.pipeline import WORK, output_lock
 from alfredfc.build.write import read_jsonl, sha256_file
 from alfredfc.cli import main
-from conftest import build_args
+from conftest import SYNTH_SEED, build_args
+
+REPO = Path(__file__).resolve().parents[1]
+FAULT_EPISODES = 48  # one fault per episode, 5 kept usable
 
 WITH_TESTS = ("--set", 'source.alfred_splits=["train", "valid_seen", "valid_unseen", "tests_seen"]')
 NON_ASCII = "Lege den Würfel in die Schublade — 把它放进抽屉 ✓"
 
 
-def _edit_json(scan: EpisodeScan, edit) -> None:
+def _edit_json(scan: EpisodeScan, edit, ascii_only: bool = False) -> None:
+    """``ascii_only``: non-ASCII as JSON escapes, so that a lone surrogate is written as ``\\ud83d``."""
     data = json.loads(scan.traj_path.read_bytes())
     edit(data)
-    scan.traj_path.write_text(json.dumps(data, ensure_ascii=False), encoding="utf-8")
+    scan.traj_path.write_text(json.dumps(data, ensure_ascii=ascii_only), encoding="utf-8")
 
 
 def _frame(scan: EpisodeScan, index: int) -> Path:
     return scan.traj_path.parent / "raw_images" / f"{index:09d}.jpg"
+
+
+def _instance_mask(scan: EpisodeScan) -> Path:
+    return scan.traj_path.parent / "instance_masks" / f"{scan.pair.destination_image_index:09d}.png"
+
+
+def _augmented(scan: EpisodeScan) -> Path:
+    return scan.traj_path.parent / "augmented_traj_data.json"
+
+
+def _replace(path: Path, kind: str) -> None:
+    """Put a directory, a FIFO or a dangling symlink where the file ``path`` was."""
+    path.unlink()
+    {"directory": path.mkdir, "fifo": lambda: os.mkfifo(path),
+     "dangling": lambda: path.symlink_to(path.with_name("gone-" + path.name))}[kind]()
+
+
+def _rewrite_image(path: Path, change, extension: str | None = None) -> None:
+    """``path`` rewritten as ``change(its pixels)``, encoded as ``extension`` (default: its own)."""
+    ok, data = cv2.imencode(extension or path.suffix, change(cv2.imread(str(path), cv2.IMREAD_UNCHANGED)))
+    assert ok
+    path.write_bytes(data.tobytes())
+
+
+def _image_past_the_plan(data: dict) -> None:
+    """The after-place frame and every image after it get a low_idx beyond the plan (order kept)."""
+    put = max(i for i, a in enumerate(data["plan"]["low_actions"]) if a["api_action"]["action"] == "PutObject")
+    last = max(k for k, image in enumerate(data["images"]) if image["low_idx"] == put)
+    for image in data["images"][last:]:
+        image["low_idx"] = len(data["plan"]["low_actions"]) + 3
+
+
+def _first_ann(field: str, value):
+    return lambda d: d["turk_annotations"]["anns"][0].update({field: value})
 
 
 def _mask_past_the_frame(data: dict) -> None:
@@ -51,7 +99,7 @@ def _unreadable(scan: EpisodeScan) -> None:
     scan.traj_path.mkdir()
 
 
-# fault name -> (what it does to one episode, the reason it must be rejected with; None: the episode is usable)
+# fault name -> (what it does to one episode, the reason it must be rejected with)
 FAULTS = {
     "malformed_json": (lambda s: s.traj_path.write_bytes(b'{"task_id": "x", "plan": [,]}'), "bad_json"),
     "truncated_json": (lambda s: s.traj_path.write_bytes(s.traj_path.read_bytes()[:2000]), "bad_json"),
@@ -73,18 +121,54 @@ FAULTS = {
     "corrupt_instance_mask": (lambda s: (s.traj_path.parent / "instance_masks" /
                                          f"{s.pair.destination_image_index:09d}.png").write_bytes(b"not a png"),
                               "bad_instance_mask"),
+    # round two (issue 16): each of these lost, corrupted, hid or misreported an episode before
+    "lone_surrogate": (lambda s: _edit_json(s, _first_ann("task_desc", "put it \ud83d away"), ascii_only=True),
+                       "bad_text"),
+    "image_past_the_plan": (lambda s: _edit_json(s, _image_past_the_plan), "bad_value"),
+    "blank_instruction": (lambda s: _edit_json(s, _first_ann("task_desc", "   ")), "empty_instruction"),
+    "json_is_a_fifo": (lambda s: _replace(s.traj_path, "fifo"), "unreadable"),
+    "json_is_a_dangling_symlink": (lambda s: _replace(s.traj_path, "dangling"), "unreadable"),
+    "empty_json": (lambda s: s.traj_path.write_bytes(b""), "bad_json"),
+    "frame_is_a_directory": (lambda s: _replace(_frame(s, s.pair.destination_image_index), "directory"),
+                             "bad_frame"),
+    "frame_is_a_fifo": (lambda s: _replace(_frame(s, s.pair.target_image_index), "fifo"), "bad_frame"),
+    "frame_is_a_dangling_symlink": (lambda s: _replace(_frame(s, s.pair.target_image_index), "dangling"),
+                                    "bad_frame"),
+    "truncated_jpeg": (lambda s: _frame(s, s.pair.target_image_index).write_bytes(
+        _frame(s, s.pair.target_image_index).read_bytes()[:3000]), "bad_frame"),
+    "grey_frame": (lambda s: _rewrite_image(_frame(s, s.pair.target_image_index),
+                                            lambda image: cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)), "bad_frame"),
+    "png_named_jpg": (lambda s: _rewrite_image(_frame(s, s.pair.destination_image_index), lambda image: image,
+                                               ".png"), "bad_frame"),
+    "non_square_instance_mask": (lambda s: _rewrite_image(_instance_mask(s), lambda image: cv2.resize(
+        image, (800, 600), interpolation=cv2.INTER_NEAREST)), "bad_instance_mask"),
+    "sixteen_bit_instance_mask": (lambda s: _rewrite_image(_instance_mask(s),
+                                                           lambda image: image.astype(np.uint16) * 257),
+                                  "bad_instance_mask"),
+    "blank_instance_mask": (lambda s: _rewrite_image(_instance_mask(s), np.zeros_like), "bad_instance_mask"),
+    "instance_mask_is_a_directory": (lambda s: _replace(_instance_mask(s), "directory"), "bad_instance_mask"),
+    "missing_instance_mask": (lambda s: _instance_mask(s).unlink(), "missing_replay"),
+    "missing_augmented_json": (lambda s: _augmented(s).unlink(), "missing_replay"),
+    "augmented_json_is_a_directory": (lambda s: _replace(_augmented(s), "directory"), "bad_replay"),
+    "empty_augmented_json": (lambda s: _augmented(s).write_bytes(b""), "bad_replay"),
 }
+# found only when the extract stage reads the replay files and the frames beyond the pair's two
+EXTRACT_STAGE = {"missing_put_frame", "corrupt_instance_mask", "non_square_instance_mask",
+                 "sixteen_bit_instance_mask", "blank_instance_mask", "instance_mask_is_a_directory",
+                 "missing_instance_mask", "missing_augmented_json", "augmented_json_is_a_directory",
+                 "empty_augmented_json"}
 # odd but usable: a 600x600 replay-sized frame is scaled to 300x300, non-ASCII instructions are kept as they are
 USABLE = (lambda s: _resized_frame(s, 600, 600),
           lambda s: _edit_json(s, lambda d: d["turk_annotations"]["anns"][0].update(task_desc=NON_ASCII)))
 
 
 @pytest.fixture(scope="module")
-def roots(synth_root, tmp_path_factory):
+def roots(tmp_path_factory):
     """(faulty root, clean root = the faulty root without its rejected episodes, {episode id: expected reason})."""
     base = tmp_path_factory.mktemp("faults")
     faulty = base / "faulty"
-    shutil.copytree(synth_root, faulty, symlinks=True)
+    assert main(["synth", "--out", str(faulty), "--episodes", str(FAULT_EPISODES), "--seed", str(SYNTH_SEED),
+                 "--replay-masks"]) == 0
     scans = list(walk_episodes(faulty))
     train = [s for s in scans if s.alfred_split == "train"]
     valid = [s for s in scans if s.alfred_split != "train"]
@@ -92,9 +176,10 @@ def roots(synth_root, tmp_path_factory):
     planted = train[:-3] + valid[:-2]
     assert len(planted) >= len(FAULTS), "the synthetic root is too small for one fault per episode"
     expected = {}
-    for scan, (plant, reason) in zip(planted, FAULTS.values()):
+    for scan, (name, (plant, reason)) in zip(planted, FAULTS.items()):
         plant(scan)
         expected[scan.episode_id] = reason
+        STAGE_OF[scan.episode_id] = "extract" if name in EXTRACT_STAGE else "scan"
     for scan, plant in zip(spared[-2:], USABLE):
         plant(scan)
     train_dir = faulty / "full_2.1.0" / "train"
@@ -102,6 +187,9 @@ def roots(synth_root, tmp_path_factory):
     duplicate = train_dir / "pick_and_place_simple-Zebra-None-Shelf-1" / kept.traj_path.parent.name
     shutil.copytree(kept.traj_path.parent, duplicate)
     expected[f"train/{duplicate.parent.name}/{duplicate.name}"] = "duplicate_trial"
+    renamed = train_dir / "pick_and_place_simple-Yak-None-Shelf-2" / "trial_T20990101_000000_000000"
+    shutil.copytree(spared[2].traj_path.parent, renamed)  # the same trial (task_id) under other folder names
+    expected[f"train/{renamed.parent.name}/{renamed.name}"] = "duplicate_trial"
     loop = train_dir / kept.episode.task_dir / "trial_loop"
     loop.symlink_to(loop.name)
     expected[f"train/{kept.episode.task_dir}/trial_loop"] = "unreadable"
@@ -116,12 +204,13 @@ def roots(synth_root, tmp_path_factory):
     expected[f"tests_seen/{test_trial.name}"] = "no_plan"
 
     clean = base / "clean"
-    shutil.copytree(faulty, clean, symlinks=True)
-    for episode, reason in expected.items():
-        if reason is not None:
-            path = clean / "full_2.1.0" / episode
-            shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
-    return faulty, clean, {episode: reason for episode, reason in expected.items() if reason is not None}
+    planted_dirs = {faulty / "full_2.1.0" / episode for episode in expected}
+    shutil.copytree(faulty, clean, symlinks=True,  # without them (a FIFO could not be copied anyway)
+                    ignore=lambda folder, names: [n for n in names if Path(folder) / n in planted_dirs])
+    return faulty, clean, expected
+
+
+STAGE_OF: dict[str, str] = {}  # planted episode -> the stage that must reject it (set by the roots fixture)
 
 
 @pytest.fixture(scope="module")
@@ -134,15 +223,30 @@ def builds(roots, tmp_path_factory):
 
 
 def test_each_faulty_episode_is_rejected_with_its_reason(roots, builds):
-    _, _, expected = roots
+    faulty, _, expected = roots
     (faulty_code, _), faulty_out, _ = builds
     assert faulty_code == 0
     rejects = {r["episode"]: r for r in read_jsonl(faulty_out / "rejects.jsonl")}
     assert {episode: r["reason"] for episode, r in rejects.items()} == expected
     for episode, line in rejects.items():
-        assert line["message"] and line["stage"] in ("scan", "extract"), line
-    extract_stage = {r["reason"] for r in rejects.values() if r["stage"] == "extract"}
-    assert extract_stage == {"missing_frame", "bad_instance_mask"}
+        assert line["message"] and line["stage"] == STAGE_OF.get(episode, "scan"), line
+        if episode in STAGE_OF:  # the message names the file (or folder) of the fault, in its episode
+            named = Path(line["message"].split(": ")[0])
+            assert named.is_relative_to(faulty / "full_2.1.0" / episode), line
+
+
+def test_every_episode_is_in_pairs_or_rejects(roots, builds):
+    faulty, _, _ = roots
+    _, faulty_out, _ = builds
+    assert_every_episode_accounted_for(faulty, faulty_out, ALL_SPLITS[:4])
+
+
+def assert_every_episode_accounted_for(root: Path, out: Path, splits) -> None:
+    """Each episode folder of ``root`` is in exactly one of pairs.jsonl and the scan/extract rejects."""
+    folders = [s.episode_id for s in walk_episodes(root, splits, check_frames=False)]
+    pairs = [p["episode"] for p in read_jsonl(out / "pairs.jsonl")]
+    rejects = [r["episode"] for r in read_jsonl(out / "rejects.jsonl") if r["stage"] in ("scan", "extract")]
+    assert sorted(pairs + rejects) == sorted(folders)
 
 
 def test_the_other_episodes_give_exactly_the_clean_build(builds):
@@ -175,7 +279,8 @@ def test_the_warning_summary_and_strict(roots, tmp_path, capsys):
     out = tmp_path / "strict"
     assert main(build_args(faulty, out, *WITH_TESTS, "--strict")) == 1
     error = capsys.readouterr().err
-    assert "--strict" in error and f"{len(expected) - 2} episode(s) rejected" in error  # found by the scan
+    found_by_the_scan = len(expected) - sum(stage == "extract" for stage in STAGE_OF.values())
+    assert "--strict" in error and f"{found_by_the_scan} episode(s) rejected" in error
     assert not (out / "manifest.json").exists() and not (out / ".work" / "chunks").exists()
 
 
@@ -185,7 +290,7 @@ def test_the_summary_warns_about_rejects(roots, builds, capsys):
     assert main(build_args(faulty, faulty_out, *WITH_TESTS)) == 0  # finished: prints the summary again
     text = capsys.readouterr().out
     assert f"warning: {len(expected)} episode(s) not in the dataset" in text
-    assert "bad_json 2" in text and "rejects.jsonl" in text
+    assert "bad_json 3" in text and "rejects.jsonl" in text
 
 
 def test_external_symlinks_are_followed_only_when_asked(roots, capsys):
@@ -199,3 +304,173 @@ def test_external_symlinks_are_followed_only_when_asked(roots, capsys):
         assert main(["scan", "--alfred-root", str(faulty), "--json", *flags]) == 0
         report = json.loads(capsys.readouterr().out)
         assert report["splits"]["train"]["rejects"].get("external_symlink", 0) == count
+
+
+# ---------------------------------------------------------------- the build's own use: limits, --out, writers, Ctrl-C
+
+def _environment() -> dict:
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+            "OMP_NUM_THREADS": "2"}
+
+
+@pytest.mark.parametrize("limit", ["0", "-1"])
+def test_a_limit_below_one_is_refused(synth_root, tmp_path, capsys, limit):
+    assert main(build_args(synth_root, tmp_path / "out", "--limit", limit)) == 1
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and f"--limit {limit}: must be at least 1" in error
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_limit_lists_the_episodes_past_it(synth_root, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(build_args(synth_root, out, "--limit", "2", "--strict")) == 0  # past the limit is no fault
+    assert_every_episode_accounted_for(synth_root, out, ("train", "valid_seen", "valid_unseen"))
+    beyond = [r for r in read_jsonl(out / "rejects.jsonl") if r["reason"] == "beyond_limit"]
+    assert len(beyond) == sum(s.status == "ok" for s in walk_episodes(synth_root)) - 2
+    assert all("past --limit 2" in r["message"] for r in beyond)
+    assert main(["validate", str(out)]) == 0
+
+
+def test_out_naming_a_file_is_refused(synth_root, tmp_path, capsys):
+    (tmp_path / "taken").write_text("mine")
+    assert main(build_args(synth_root, tmp_path / "taken")) == 1
+    assert capsys.readouterr().err == f"alfredfc build: error: --out {tmp_path / 'taken'}: exists and is not a " \
+                                      "folder; choose another --out\n"
+    assert (tmp_path / "taken").read_text() == "mine"
+
+
+def test_one_writer_per_output_folder_and_a_killed_one_holds_no_lock(synth_root, tmp_path, capsys):
+    out = tmp_path / "out"
+    with output_lock(out):
+        assert main(build_args(synth_root, out, "--limit", "1")) == 1
+    assert "another alfredfc build or merge is writing into it" in capsys.readouterr().err
+    assert list(out.iterdir()) == []  # the refused build wrote nothing
+    holder = subprocess.run([sys.executable, "-c", "import os, signal, sys; from pathlib import Path; "
+                             "from alfredfc.build.pipeline import output_lock\n"
+                             "with output_lock(Path(sys.argv[1])): os.kill(os.getpid(), signal.SIGKILL)", str(out)],
+                            env=_environment())
+    assert holder.returncode == -signal.SIGKILL
+    with output_lock(out):  # the OS dropped the dead holder's lock
+        pass
+
+
+def test_ctrl_c_stops_a_build_without_a_traceback(synth_root, tmp_path):
+    out = tmp_path / "out"
+    build = subprocess.Popen([sys.executable, "-m", "alfredfc.cli", *build_args(synth_root, out)],
+                             env=_environment(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / WORK / "build.json").exists() and build.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    build.send_signal(signal.SIGINT)
+    _, error = build.communicate(timeout=120)
+    assert build.returncode == 130, error
+    assert "Traceback" not in error
+    assert error.strip().splitlines()[-1] == "alfredfc build: interrupted; rerun the same command to resume"
+
+
+def test_scan_and_build_do_not_wait_on_a_fifo(roots, tmp_path):
+    faulty, _, expected = roots
+    scan = subprocess.run([sys.executable, "-m", "alfredfc.cli", "scan", "--alfred-root", str(faulty), "--json"],
+                          env=_environment(), capture_output=True, text=True, timeout=120)
+    assert scan.returncode == 0, scan.stderr
+    fifo = [e for e in expected if (faulty / "full_2.1.0" / e / "traj_data.json").is_fifo()]
+    assert len(fifo) == 1 and json.loads(scan.stdout)["splits"][fifo[0].split("/")[0]]["rejects"]["unreadable"] >= 1
+
+
+SETPRIV = ("setpriv", "--bounding-set=-dac_override,-dac_read_search")
+
+
+def test_unreadable_files_are_rejects_naming_them(synth_root, tmp_path):
+    """Permission faults, as root without its permission-override capabilities (root ignores mode 000)."""
+    if shutil.which("setpriv") is None:
+        pytest.skip("setpriv (util-linux) is not installed")
+    root = tmp_path / "root"
+    shutil.copytree(synth_root, root, symlinks=True)
+    scans = [s for s in walk_episodes(root) if s.alfred_split == "train"][:6]
+    locked = {0: scans[0].traj_path, 1: scans[1].traj_path.parent / "raw_images",
+              2: _augmented(scans[2]), 3: scans[3].traj_path.parent / "instance_masks",
+              4: _frame(scans[4], scans[4].pair.target_image_index)}
+    reasons = {0: "unreadable", 1: "bad_frame", 2: "bad_replay", 3: "bad_instance_mask", 4: "bad_frame"}
+    for path in locked.values():
+        path.chmod(0)
+    probe = subprocess.run([*SETPRIV, sys.executable, "-c", "import sys; open(sys.argv[1], 'rb')",
+                            str(locked[0])], capture_output=True)
+    if probe.returncode == 0:
+        pytest.skip("the file stays readable without dac_override (not root, or a capability left)")
+    out = tmp_path / "out"
+    build = subprocess.run([*SETPRIV, sys.executable, "-m", "alfredfc.cli", *build_args(root, out)],
+                           env=_environment(), capture_output=True, text=True, timeout=600)
+    for path in locked.values():
+        path.chmod(0o755)
+    assert build.returncode == 0 and "Traceback" not in build.stderr, build.stderr
+    rejects = {r["episode"]: r for r in read_jsonl(out / "rejects.jsonl")}
+    for k, reason in reasons.items():
+        line = rejects[scans[k].episode_id]
+        assert line["reason"] == reason and "Permission denied" in line["message"], line
+        assert str(locked[k]) in line["message"] or str(locked[k].parent) in line["message"], line
+    assert_every_episode_accounted_for(root, out, ("train", "valid_seen", "valid_unseen"))
+
+
+# ---------------------------------------------------------------- finished datasets under split and merge
+
+def _flip_byte(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def _drop_line(path: Path) -> None:
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[1:]))
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+CORRUPTIONS = {
+    "regions/features.npy": _flip_byte,
+    "samples/train.jsonl": _drop_line,
+    "regions/iou.npy": _truncate,
+    "pairs.jsonl": _truncate,
+    "manifest.json": _truncate,
+}
+
+
+@pytest.mark.parametrize("relative", CORRUPTIONS)
+def test_split_refuses_a_corrupted_dataset(built_dataset, tmp_path, capsys, relative):
+    out = tmp_path / "dataset"
+    shutil.copytree(built_dataset, out)
+    CORRUPTIONS[relative](out / relative)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main(["split", str(out), "--seed", "3"]) == 1
+    error = capsys.readouterr().err
+    assert error.startswith("alfredfc split: error: ") and error.count("\n") == 1 and relative in error, error
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before  # nothing re-signed
+    assert main(["validate", str(out)]) == 1
+
+
+def test_merge_refuses_a_truncated_shard_chunk(synth_root, tmp_path, capsys):
+    shards = [tmp_path / f"shard-{i}" for i in range(2)]
+    for i, shard in enumerate(shards):
+        assert main(build_args(synth_root, shard, "--limit", "4", "--num-shards", "2", "--shard-index", str(i))) == 0
+    chunk = shards[0] / WORK / "chunks" / "000000.npz"
+    _truncate(chunk)
+    capsys.readouterr()
+    assert main(["merge", "--out", str(tmp_path / "merged"), *map(str, shards)]) == 1
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and f"{chunk}: sha256 differs from shard.json" in error, error
+    assert not (tmp_path / "merged" / "manifest.json").exists()
+
+
+def test_validate_finds_an_episode_in_neither_pairs_nor_rejects(built_dataset, tmp_path, capsys):
+    out = tmp_path / "dataset"
+    shutil.copytree(built_dataset, out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["source"]["episodes"] += 1  # as if the scan had found one more episode than the files account for
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert main(["validate", str(out)]) == 1
+    episodes = manifest["source"]["episodes"]
+    assert (f"rejects.jsonl: pairs.jsonl and the scan/extract rejects hold {episodes - 1} episodes, the scan found "
+            f"{episodes}") in capsys.readouterr().err

@@ -32,11 +32,11 @@ def read_input(path: Path, missing: str, bad: str) -> bytes:
     something that cannot be read as a file is."""
     path = Path(path)
     try:
-        _check_kind(path, os.stat(path).st_mode)
+        _check_kind(path, os.stat(path).st_mode, bad)
         # O_NONBLOCK: a FIFO swapped in after the stat opens at once instead of waiting for a writer
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
         try:
-            _check_kind(path, os.fstat(fd).st_mode)
+            _check_kind(path, os.fstat(fd).st_mode, bad)
             with os.fdopen(fd, "rb", closefd=False) as f:
                 return f.read()
         finally:
@@ -51,10 +51,10 @@ def read_input(path: Path, missing: str, bad: str) -> bytes:
         raise EpisodeError(bad, f"{path}: cannot be read ({error.strerror or error})") from None
 
 
-def _check_kind(path: Path, mode: int) -> None:
+def _check_kind(path: Path, mode: int, bad: str) -> None:
     if not stat.S_ISREG(mode):
-        kind = next((name for test, name in _KINDS if test(mode)), "not a file")
-        raise OSError(errno.EINVAL, f"{kind}, not a regular file")
+        kind = next((name for test, name in _KINDS if test(mode)), "something else")
+        raise EpisodeError(bad, f"{path}: {kind}, not a regular file")
 
 
 def decode_image(data: bytes, path: Path, bad: str, bad_size: str | None = None) -> np.ndarray:
