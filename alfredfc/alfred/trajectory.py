@@ -48,7 +48,8 @@ def parse_episode(raw: bytes, traj_path: Path, alfred_split: str, task_dir: str,
     low_actions = read.field(read.field(data, "plan", dict, "plan"), "low_actions", list, "plan.low_actions")
     if not images or not low_actions:
         raise EpisodeError("no_plan", f"{traj_path}: the plan has {len(low_actions)} low actions, {len(images)} images")
-    image_names = tuple(read.field(image, "image_name", str, f"images[{k}]") for k, image in enumerate(images))
+    image_names = tuple(_file_name(read.field(image, "image_name", str, f"images[{k}]"), f"images[{k}]", read)
+                        for k, image in enumerate(images))
     blocks = _image_blocks([read.field(image, "low_idx", int, f"images[{k}]") for k, image in enumerate(images)],
                            len(low_actions), read)
     pddl = read.field(data, "pddl_params", dict)
@@ -108,6 +109,13 @@ class _Reader:
         if len(values) != count or not all(isinstance(v, int) and not isinstance(v, bool) for v in values):
             raise EpisodeError("bad_value", f"{self.traj_path}: {where}.{key} is {values!r:.60}, not {count} integers")
         return tuple(values)
+
+
+def _file_name(name: str, where: str, read: _Reader) -> str:
+    """A frame is looked up in raw_images/ by this name: it must be one plain file name."""
+    if not name.strip(".") or "/" in name or "\\" in name or "\x00" in name:
+        raise EpisodeError("bad_value", f"{read.traj_path}: {where}.image_name {name!r:.60} is not a file name")
+    return name
 
 
 def _image_blocks(low_indices: list[int], n_actions: int, read: _Reader) -> dict[int, tuple[int, int]]:
