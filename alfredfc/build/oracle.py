@@ -6,8 +6,8 @@ of what a detector could find, and a test aid whose regions are known exactly.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
