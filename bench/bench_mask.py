@@ -1,51 +1,102 @@
-"""How close the estimated placed-object mask comes to the exact replay mask, on a synthetic root.
+"""How close the estimated placed-object mask comes to the truth: on real AI2-THOR frames and on a synthetic root.
 
     python bench/bench_mask.py --episodes 40 --seed 0
 
-Generates a synthetic ALFRED root with replay instance masks (alfredfc.synth), reads it with the real reader,
-and prints the IoU of the estimate (without replay data) against the replay mask: mean, median, min, and how many
-estimates found nothing. Target: mean IoU >= 0.8.
+Real: every placement (PickupObject -> PutObject of the same object) of the trials of
+../shared/alfred-real-pixels, estimated without the replay files and scored against ``truth_mask``; the replay
+mask is scored against ``truth_mask_nearest`` (what a replay reader gives: IoU 1.0 when exact). Synthetic: a
+generated root with replay instance masks, the estimate scored against the replay mask. Each line gives IoU and
+the measured confidence; ``kept`` are the estimates at or above mask.min_confidence (the recipe's, or
+--min-confidence), the others are what a build rejects as mask_uncertain. Targets: mean IoU >= 0.8 over the kept
+masks, none kept whose placed object is still more than half visible.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
+from alfredfc.alfred.frames import frames_dir
+from alfredfc.alfred.pairs import placement_pairs
 from alfredfc.alfred.records import EpisodeError
+from alfredfc.alfred.trajectory import read_episode
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.build.mask import estimate_mask, load_mask_inputs, replay_mask
+from alfredfc.paths import DEFAULT_RECIPE
+from alfredfc.recipe import load_recipe
 from alfredfc.synth import generate_root
 
+REAL_PIXELS = Path(__file__).resolve().parents[2] / "shared" / "alfred-real-pixels"
 
-def mask_ious(root: Path, with_pickup_frames: bool) -> tuple[list[float], list[str]]:
-    """IoU per usable episode (0 when the estimate finds nothing) and the ids of those not found."""
-    ious, not_found = [], []
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = (a | b).sum()
+    return float((a & b).sum() / union) if union else 1.0
+
+
+def score(inputs, truth: np.ndarray) -> dict:
+    """IoU, confidence and the share of the true object left visible, of the estimate of ``inputs``."""
+    try:
+        estimate = estimate_mask(inputs)
+    except EpisodeError as error:
+        if error.reason != "mask_not_found":
+            raise
+        return {"iou": 0.0, "confidence": 0.0, "visible": 1.0, "found": False}
+    visible = float((truth & ~estimate.mask).sum() / truth.sum()) if truth.any() else 0.0
+    return {"iou": iou(estimate.mask, truth), "confidence": estimate.confidence, "visible": visible, "found": True}
+
+
+def real_rows(real: Path) -> list[dict]:
+    """One row per placement of the real trials: estimate (no replay files) and replay against the truth."""
+    truth_dir = real / "realpix_truth"
+    rows = []
+    for entry in json.loads((truth_dir / "truth.json").read_text())["episodes"]:
+        split, task_dir, trial_dir = entry["episode"].split("/")
+        episode = read_episode(real / "full_2.1.0" / entry["episode"] / "traj_data.json", split, task_dir, trial_dir)
+        by_put = {pair.put.low_idx: pair for pair in placement_pairs(episode, frames_dir(episode))}
+        for put in entry["puts"]:
+            pair = by_put[put["put_low_idx"]]
+            truth = cv2.imread(str(truth_dir / put["truth_mask"]), cv2.IMREAD_GRAYSCALE) > 127
+            nearest = cv2.imread(str(truth_dir / put["truth_mask_nearest"]), cv2.IMREAD_GRAYSCALE) > 127
+            row = score(load_mask_inputs(pair, use_replay=False), truth)
+            try:
+                row["replay_iou"] = iou(replay_mask(load_mask_inputs(pair)), nearest)
+            except EpisodeError as error:  # the replay's colour table lacks this object's id
+                row["replay_iou"], row["replay_error"] = None, error.reason
+            row["name"] = f"{trial_dir} {put['object_type']}->{put['receptacle_type']} (put {put['put_low_idx']})"
+            rows.append(row)
+    return rows
+
+
+def synthetic_rows(root: Path, with_pickup_frames: bool) -> list[dict]:
+    rows = []
     for scan in walk_episodes(root):
         if scan.status != "ok":
             continue
         inputs = load_mask_inputs(scan.pair)
         if inputs.instance_mask is None:
             raise SystemExit(f"{scan.episode_id}: no replay instance mask; generate the root with replay masks")
-        exact = replay_mask(inputs)
         estimate_inputs = replace(inputs, instance_mask=None)
         if not with_pickup_frames:
             estimate_inputs = replace(estimate_inputs, pickup_first=None, pickup_held=None)
-        try:
-            estimate = estimate_mask(estimate_inputs)
-        except EpisodeError as error:
-            if error.reason != "mask_not_found":
-                raise
-            ious.append(0.0)
-            not_found.append(scan.episode_id)
-            continue
-        union = (exact | estimate).sum()
-        ious.append(float((exact & estimate).sum() / union) if union else 1.0)
-    return ious, not_found
+        rows.append({**score(estimate_inputs, replay_mask(inputs)), "name": scan.episode_id})
+    return rows
+
+
+def summarise(label: str, rows: list[dict], min_confidence: float) -> str:
+    kept = [row for row in rows if row["found"] and row["confidence"] >= min_confidence]
+    kept_iou = f"{np.mean([row['iou'] for row in kept]):.3f}" if kept else "-"
+    return (f"{label:28s} placements={len(rows)} mean_iou_all={np.mean([row['iou'] for row in rows]):.3f} "
+            f"kept={len(kept)} mean_iou_kept={kept_iou} "
+            f"rejected_uncertain={sum(row['found'] and row['confidence'] < min_confidence for row in rows)} "
+            f"not_found={sum(not row['found'] for row in rows)} "
+            f"kept_still_half_visible={sum(row['visible'] > 0.5 for row in kept)}")
 
 
 def main() -> None:
@@ -53,20 +104,34 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--root", type=Path, help="use this synthetic root (with replay masks) instead of a new one")
+    parser.add_argument("--real", type=Path, default=REAL_PIXELS, help="the real frames (default: %(default)s)")
+    parser.add_argument("--min-confidence", type=float,
+                        default=float(load_recipe(DEFAULT_RECIPE)["mask"]["min_confidence"]))
     args = parser.parse_args()
+    summaries = []
+    if args.real.is_dir():
+        rows = real_rows(args.real)
+        for row in rows:
+            kept = "kept" if row["found"] and row["confidence"] >= args.min_confidence else "REJECTED"
+            replay = f"{row['replay_iou']:.3f}" if row["replay_iou"] is not None else row["replay_error"]
+            print(f"real  {row['name']:90s} iou={row['iou']:.3f} confidence={row['confidence']:.2f} {kept:8s} "
+                  f"still_visible={row['visible']:.2f} replay_iou={replay}")
+        summaries.append(summarise("real frames, estimated", rows, args.min_confidence))
+        replayed = [row["replay_iou"] for row in rows if row["replay_iou"] is not None]
+        summaries.append(f"{'real frames, replay':28s} placements={len(replayed)} mean_iou={np.mean(replayed):.3f} "
+                         f"(colour table lacks the id: {len(rows) - len(replayed)})")
+    else:
+        print(f"{args.real}: not found, real frames skipped")
     with tempfile.TemporaryDirectory() as scratch:
         root = args.root
         if root is None:
             root = Path(scratch) / "alfred"
             generate_root(root, args.episodes, args.seed, replay_masks=True)
-        means = {}
         for with_pickup in (True, False):
-            ious, not_found = mask_ious(root, with_pickup)
-            label = "with pickup frames" if with_pickup else "put block only"
-            means[label] = np.mean(ious)
-            print(f"{label:20s} episodes={len(ious)} mean_iou={np.mean(ious):.3f} median_iou={np.median(ious):.3f} "
-                  f"min_iou={np.min(ious):.3f} not_found={len(not_found)}")
-    print("summary: estimated-mask mean IoU " + ", ".join(f"{label} {iou:.3f}" for label, iou in means.items()))
+            label = "synthetic, with pickup frames" if with_pickup else "synthetic, put block only"
+            summaries.append(summarise(label, synthetic_rows(root, with_pickup), args.min_confidence))
+    print(f"min_confidence {args.min_confidence}")
+    print("\n".join(summaries))
 
 
 if __name__ == "__main__":

@@ -23,12 +23,22 @@ def target_type(episode: Episode) -> str:
 
 def find_pair(episode: Episode, frames_dir: Path | None) -> PickPlacePair:
     """The episode's pair; frame names are resolved against ``frames_dir`` (None: the full download's .jpg names)."""
-    pickup, put = _last_pickup_put(episode.interactions, target_type(episode))
-    if pickup is None or put is None:
+    wanted = [(pickup, put) for pickup, put in _pickup_puts(episode.interactions)
+              if pickup.object_type == target_type(episode)]
+    if not wanted:
         raise EpisodeError(
             "no_pickup_put_pair",
             f"{episode.traj_path}: no PickupObject of a {target_type(episode)} followed by a PutObject of it",
         )
+    return _pair(episode, *wanted[-1], frames_dir)
+
+
+def placement_pairs(episode: Episode, frames_dir: Path | None) -> list[PickPlacePair]:
+    """Every placement of the plan (any object type), in plan order: what bench_mask scores."""
+    return [_pair(episode, pickup, put, frames_dir) for pickup, put in _pickup_puts(episode.interactions)]
+
+
+def _pair(episode: Episode, pickup: Interaction, put: Interaction, frames_dir: Path | None) -> PickPlacePair:
     target_index, destination_index = pickup.first_image, put.last_image
     return PickPlacePair(
         episode=episode,
@@ -45,15 +55,17 @@ def find_pair(episode: Episode, frames_dir: Path | None) -> PickPlacePair:
     )
 
 
-def _last_pickup_put(interactions: tuple[Interaction, ...], wanted_type: str):
-    held = None  # the PickupObject of a wanted object whose put is still to come
-    pair = (None, None)
+def _pickup_puts(interactions: tuple[Interaction, ...]) -> list[tuple[Interaction, Interaction]]:
+    """Each PickupObject with the first PutObject of the same objectId before the next pickup."""
+    held = None  # the PickupObject whose put is still to come
+    pairs = []
     for interaction in interactions:
         if interaction.action == "PickupObject":
-            held = interaction if interaction.object_type == wanted_type else None
+            held = interaction
         elif interaction.action == "PutObject" and held is not None and interaction.object_id == held.object_id:
-            pair, held = (held, interaction), None
-    return pair
+            pairs.append((held, interaction))
+            held = None
+    return pairs
 
 
 def _box(interaction: Interaction, episode: Episode):

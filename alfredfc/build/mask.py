@@ -35,9 +35,10 @@ from alfredfc.alfred.records import EpisodeError, PickPlacePair
 from alfredfc.alfred.rle import decode_rle
 
 FILLS = ("zeros", "mean", "inpaint")
-CHANGE_THRESHOLD = 28  # max channel difference that counts as a change (above JPEG noise of a still view)
-SAME_THRESHOLD = 20  # max channel difference between two views for a pixel to be the held object
-MIN_RECEPTACLE_OVERLAP = 0.25  # share of a changed region that must lie on the receptacle mask
+CHANGE_THRESHOLD = 10  # channel difference that counts as a change in the put view (see the module doc)
+RELATIVE_CHANGE = 0.2  # a placed region keeps pixels changed by more than this share of its strong (90th pct) change
+LIFT_THRESHOLD = 28  # the same for the grasp, where only the held object's region is wanted
+MIN_RECEPTACLE_OVERLAP = 0.25  # share of a changed region that must lie on the receptacle mask (no pickup frames)
 COLOUR_BIN = 16  # colour quantisation step when comparing with the colours around the held object
 MIN_REGION_PIXELS = 24  # changed regions smaller than this are noise (or the held outline)
 INPAINT_RADIUS = 3
@@ -66,11 +67,26 @@ class MaskInputs:
 
 
 @dataclass(frozen=True, eq=False)
+class MaskEstimate:
+    """An estimated placed-object mask and the measured terms of its confidence, each in [0, 1]."""
+
+    mask: np.ndarray  # bool HxW
+    on_receptacle: float  # share of the mask on the receptacle or the held object's place, as seen before the put
+    whole: float  # share of the mask in its largest connected part (a split mask saw the object only in parts)
+    clear: float  # share of the mask's outline away from the held object's region (it may go on behind it)
+
+    @property
+    def confidence(self) -> float:
+        return min(self.on_receptacle, self.whole, self.clear)
+
+
+@dataclass(frozen=True, eq=False)
 class MaskedFrame:
     image: np.ndarray  # after_place with object_mask filled
     object_mask: np.ndarray  # bool HxW
     method: str  # 'replay' | 'estimated'
     fill: str
+    confidence: float  # 1.0 for replay masks (exact); MaskEstimate.confidence for estimates
 
 
 def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs:
@@ -109,10 +125,11 @@ def mask_placed_object(inputs: MaskInputs, fill: str = "zeros") -> MaskedFrame:
         raise ValueError(f"fill must be one of {FILLS}, got {fill!r}")
     _check_frames(inputs)
     if inputs.instance_mask is not None:
-        object_mask, method = replay_mask(inputs), "replay"
+        object_mask, method, confidence = replay_mask(inputs), "replay", 1.0
     else:
-        object_mask, method = estimate_mask(inputs), "estimated"
-    return MaskedFrame(fill_region(inputs.after_place, object_mask, fill), object_mask, method, fill)
+        estimate = estimate_mask(inputs)
+        object_mask, method, confidence = estimate.mask, "estimated", estimate.confidence
+    return MaskedFrame(fill_region(inputs.after_place, object_mask, fill), object_mask, method, fill, confidence)
 
 
 def replay_mask(inputs: MaskInputs) -> np.ndarray:
@@ -148,40 +165,47 @@ def _colour_pixels(instance: np.ndarray, colors) -> np.ndarray:
     return mask
 
 
-def estimate_mask(inputs: MaskInputs) -> np.ndarray:
-    """The placed object's pixels from the PutObject block's frames and the receptacle mask (see module doc)."""
+def estimate_mask(inputs: MaskInputs) -> MaskEstimate:
+    """The placed object's pixels and the terms of their confidence (see the module doc for each rule)."""
     changed = _open(_channel_difference(inputs.after_place, inputs.put_block_first) > CHANGE_THRESHOLD)
     receptacle = inputs.receptacle_mask
     if inputs.pickup_first is not None and inputs.pickup_held is not None:
-        lifted = _channel_difference(inputs.pickup_held, inputs.pickup_first) > CHANGE_THRESHOLD
-        if inputs.pickup_mask is not None:  # where the object was before the grasp is not where it is held
-            lifted &= ~inputs.pickup_mask
-        same = _channel_difference(inputs.pickup_held, inputs.put_block_first) <= SAME_THRESHOLD
-        held = _open(lifted & same & ~receptacle)
-        # its outline differs between the views (other backgrounds blend into it): widen it over the outline
-        held = cv2.dilate(held.astype(np.uint8), _KERNEL).astype(bool)
-        # where the held object was, the after-place frame shows what it hid: the scene, or the placed object
-        # when it was put right behind it (then often unchanged: the same object, the same colours); the
-        # scene's colours are those around the held object
-        behind = _open(held & ~_colours_around(held, inputs.put_block_first, inputs.after_place))
-        candidates = (changed & ~held) | behind
-        # the placed object is on, in, or standing on top of the receptacle, whose mask lacks what the held
-        # object hid
-        support, min_share = cv2.dilate((receptacle | held).astype(np.uint8), _REACH).astype(bool), 0.0
+        held = _held_region(inputs, changed)
     else:
-        # the held object's region changed too; it is never on the receptacle mask, the placed object mostly is
-        candidates, support, min_share = changed, receptacle, MIN_RECEPTACLE_OVERLAP
+        held = _off_receptacle(changed, receptacle)
+    held_zone = _dilate(held, _REACH)
+    # where the held object was, the after-place frame shows what it hid: the scene, whose colours are those
+    # around it, or the placed object put right behind it
+    behind = _open(held & ~_colours_around(held, inputs.put_block_first, inputs.after_place))
+    candidates = (changed & ~held_zone) | behind
+    support = _dilate(receptacle | held, _REACH)
     count, components, stats, _ = cv2.connectedComponentsWithStats(candidates.astype(np.uint8), connectivity=8)
     on_support = np.bincount(components[support], minlength=count)
+    difference = _channel_difference(inputs.after_place, inputs.put_block_first)
     placed = np.zeros_like(candidates)
     for label in range(1, count):
-        size = stats[label, cv2.CC_STAT_AREA]
-        if size >= MIN_REGION_PIXELS and on_support[label] > 0 and on_support[label] >= min_share * size:
-            placed |= components == label
+        if stats[label, cv2.CC_STAT_AREA] >= MIN_REGION_PIXELS and on_support[label] > 0:
+            region = components == label
+            strong = np.percentile(difference[region], 90)
+            placed |= region & (difference > RELATIVE_CHANGE * strong)
+    placed = _open(placed)
     if not placed.any():
         raise EpisodeError("mask_not_found",
                            f"{inputs.source}: no changed region of the put block lies on the receptacle")
-    return _fill_holes(cv2.morphologyEx(placed.astype(np.uint8), cv2.MORPH_CLOSE, _KERNEL).astype(bool))
+    mask = _fill_holes(cv2.morphologyEx(placed.astype(np.uint8), cv2.MORPH_CLOSE, _KERNEL).astype(bool))
+    return MaskEstimate(mask, on_receptacle=_resting_share(mask, support), whole=_largest_share(mask),
+                        clear=1.0 - _share(mask, held_zone))
+
+
+def _held_region(inputs: MaskInputs, changed: np.ndarray) -> np.ndarray:
+    """Where the held object is on screen: what the grasp changed, minus the place it was lifted from, closed
+    and filled (parts that look like the pickup view's background), grown over the put block's changes next to it
+    (the held object leaving the view)."""
+    lifted = _open(_channel_difference(inputs.pickup_held, inputs.pickup_first) > LIFT_THRESHOLD)
+    if inputs.pickup_mask is not None:
+        lifted &= ~_dilate(inputs.pickup_mask, _KERNEL)
+    held = _fill_holes(cv2.morphologyEx(lifted.astype(np.uint8), cv2.MORPH_CLOSE, _CLOSE_HELD).astype(bool))
+    return held | (changed & _dilate(held, _REACH))
 
 
 def _colours_around(region: np.ndarray, around_from: np.ndarray, image: np.ndarray) -> np.ndarray:
@@ -193,6 +217,62 @@ def _colours_around(region: np.ndarray, around_from: np.ndarray, image: np.ndarr
         present[tuple((bins + np.array(shift)).T)] = True
     pixel_bins = image // COLOUR_BIN + 1
     return present[pixel_bins[..., 0], pixel_bins[..., 1], pixel_bins[..., 2]]
+
+
+def _off_receptacle(changed: np.ndarray, receptacle: np.ndarray) -> np.ndarray:
+    """Without the pickup frames: changed regions lying mostly off the receptacle are the held object leaving."""
+    count, components, stats, _ = cv2.connectedComponentsWithStats(changed.astype(np.uint8), connectivity=8)
+    on = np.bincount(components[receptacle], minlength=count)
+    held = np.zeros_like(changed)
+    for label in range(1, count):
+        if on[label] < MIN_RECEPTACLE_OVERLAP * stats[label, cv2.CC_STAT_AREA]:
+            held |= components == label
+    return held
+
+
+def _share(mask: np.ndarray, within: np.ndarray) -> float:
+    total = int(mask.sum())
+    return float((mask & within).sum() / total) if total else 0.0
+
+
+def _resting_share(mask: np.ndarray, support: np.ndarray) -> float:
+    """Share of the mask's columns whose lowest pixel is on ``support``: an object rests on its receptacle."""
+    columns = np.flatnonzero(mask.any(axis=0))
+    if not len(columns):
+        return 0.0
+    lowest = mask.shape[0] - 1 - np.argmax(mask[::-1, columns], axis=0)
+    return float(support[lowest, columns].mean())
+
+
+def _largest_share(mask: np.ndarray) -> float:
+    count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    return float(areas.max() / areas.sum()) if len(areas) else 0.0
+
+
+def _outline(mask: np.ndarray) -> np.ndarray:
+    return mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def _dilate(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def confidence_summary(pairs: list[dict]) -> dict:
+    """Mask methods and estimated-mask confidence over ``pairs.jsonl`` lines, for ``build`` and ``stats``."""
+    scores = [pair["mask_confidence"] for pair in pairs if pair["mask_method"] == "estimated"]
+    return {"replay": sum(pair["mask_method"] == "replay" for pair in pairs), "estimated": len(scores),
+            "min_confidence": min(scores) if scores else None,
+            "mean_confidence": round(sum(scores) / len(scores), 4) if scores else None,
+            "uncertain_kept": sum(bool(pair["mask_uncertain"]) for pair in pairs)}
+
+
+def format_confidence_summary(summary: dict, rejected: int | None = None) -> str:
+    text = f"masks: replay {summary['replay']}, estimated {summary['estimated']}"
+    if summary["estimated"]:
+        text += (f" (confidence min {summary['min_confidence']:.2f}, mean {summary['mean_confidence']:.2f}; "
+                 f"{summary['uncertain_kept']} kept flagged mask_uncertain)")
+    return text + (f", {rejected} rejected as mask_uncertain" if rejected is not None else "")
 
 
 def fill_region(image: np.ndarray, mask: np.ndarray, fill: str = "zeros") -> np.ndarray:
@@ -238,6 +318,7 @@ def read_instance_mask(path: Path) -> np.ndarray:
 
 _KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 _CONTEXT = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (21, 21))  # the ring around the held object
+_CLOSE_HELD = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (15, 15))  # gaps in the held object's region
 _REACH = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))  # how far from the receptacle mask it may rest
 
 

@@ -46,7 +46,7 @@ from alfredfc.alfred.records import EpisodeError, PickPlacePair
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
 from alfredfc.build import oracle
 from alfredfc.build.label import box_iou
-from alfredfc.build.mask import load_mask_inputs, mask_placed_object
+from alfredfc.build.mask import confidence_summary, load_mask_inputs, mask_placed_object
 from alfredfc.build.samples import PairCandidates, SampleConfig
 from alfredfc.build.split import SplitConfig, make_splits
 from alfredfc.build.write import (
@@ -62,7 +62,8 @@ OUTPUT_ENTRIES = ("manifest.json", "pairs.jsonl", "rejects.jsonl", "samples", "r
 REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")
 TARGET_FRAME, DESTINATION_FRAME = 0, 1
 BEYOND_LIMIT = "beyond_limit"  # the reject reason of usable episodes left out by --limit (not a fault: --strict passes)
-PAIR_STAGES = ("scan", "extract")  # rejects of these stages never became pairs; 'samples' rejects are pairs
+PAIR_STAGES = ("scan", "extract", "mask")  # rejects of these stages never became pairs ('samples' ones are)
+UNCERTAIN_POLICIES = ("reject", "keep")  # mask.uncertain: what happens to an estimated mask below min_confidence
 
 
 class BuildError(RuntimeError):
@@ -112,6 +113,7 @@ class BuildSummary:
     recall: dict  # frame -> share of pairs with a region at IoU >= positive_iou
     seconds: dict = field(default_factory=dict)  # stage -> wall seconds in this run
     resumed_chunks: int = 0
+    masks: dict = field(default_factory=dict)  # mask.confidence_summary of pairs.jsonl
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,7 @@ class ExtractedPair:
     target: np.ndarray
     destination: np.ndarray
     mask_method: str
+    mask_confidence: float
     oracle_boxes: tuple | None  # ((target boxes, classes), (destination boxes, classes)) for the oracle
 
 
@@ -174,6 +177,14 @@ def write_failures_as_build_errors(out: Path):
                          "to resume") from error
 
 
+def _check_mask_recipe(mask: dict) -> None:
+    policy, threshold = mask["uncertain"], mask["min_confidence"]
+    if policy not in UNCERTAIN_POLICIES:
+        raise BuildError(f"mask.uncertain must be one of {UNCERTAIN_POLICIES}, got {policy!r}")
+    if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0 <= threshold <= 1:
+        raise BuildError(f"mask.min_confidence must be a number in [0, 1], got {threshold!r}")
+
+
 def _is_output_failure(error: OSError, out: Path) -> bool:
     """A full disk or quota, or any failure on a file under OUT (not, say, a missing ALFRED root)."""
     if error.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -184,6 +195,7 @@ def _is_output_failure(error: OSError, out: Path) -> bool:
 def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
     recipe = request.recipe
     out = request.out
+    _check_mask_recipe(recipe["mask"])
     seconds: dict[str, float] = {}
     key = build_key(request)
     shard = request.shard
@@ -256,7 +268,7 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
     _write_manifest(out, request, key, source, result, recall, json.loads((work / "detector.json").read_text()))
     shutil.rmtree(work)
     return BuildSummary(out, len(pairs), Counter(r["reason"] for r in rejects), result.counts, result.shortfalls,
-                        recall, seconds, resumed_chunks)
+                        recall, seconds, resumed_chunks, confidence_summary(pairs))
 
 
 # ---------------------------------------------------------------- output folder and resumption
@@ -386,8 +398,8 @@ def _run_chunk(work: Path, index: int, scans: Sequence[EpisodeScan], detector, r
             arrays["slot"].append(np.full(n, slot, np.int32))
         png = _encode_png(pair.destination)
         write_bytes_atomic(work / "images" / f"{index:06d}-{slot:02d}-destination.png", png)
-        metas.append(_pair_meta(scan, pair.mask_method, len(target_regions.boxes), len(destination_regions.boxes),
-                                slot))
+        metas.append(_pair_meta(scan, pair, len(target_regions.boxes), len(destination_regions.boxes), slot,
+                                float(recipe["mask"]["min_confidence"])))
     shapes = {"features": (0, 1024), "boxes": (0, 4), "geometry": (0, 7)}
     stacked = {name: (np.concatenate(parts) if parts else np.zeros(shapes.get(name, (0,)), np.float32))
                for name, parts in arrays.items()}
@@ -401,6 +413,8 @@ def _extract_or_reject(scan: EpisodeScan, recipe: dict, class_names: Sequence[st
     """The extracted pair, or the reject line of an episode whose frames or masks cannot be used."""
     try:
         return extract_pair(scan, recipe, class_names)
+    except MaskUncertain as error:
+        return {**_reject(scan, "mask", "mask_uncertain", error.message), "mask_confidence": error.confidence}
     except EpisodeError as error:
         return _reject(scan, "extract", error.reason, error.message)
     except (cv2.error, ValueError) as error:  # frames or masks that decode but cannot be combined
@@ -416,13 +430,26 @@ def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) ->
     pair: PickPlacePair = scan.pair
     inputs = load_mask_inputs(pair)
     masked = mask_placed_object(inputs, fill=recipe["mask"]["fill"])
+    min_confidence = float(recipe["mask"]["min_confidence"])
+    if masked.confidence < min_confidence and recipe["mask"]["uncertain"] == "reject":
+        raise MaskUncertain(masked.confidence, f"{inputs.source}: estimated mask confidence "
+                            f"{masked.confidence:.3f} < mask.min_confidence {min_confidence}")
     oracle_boxes = None
     if recipe["regions"]["source"] == "oracle":
         replay = (oracle.ReplayFiles(inputs.instance_mask, inputs.color_to_object_id)
                   if inputs.instance_mask is not None else None)
         oracle_boxes = oracle.oracle_boxes(pair, replay, masked.object_mask, class_names,
                                            int(recipe["regions"]["oracle_min_area"]))
-    return ExtractedPair(scan, inputs.pickup_first, masked.image, masked.method, oracle_boxes)
+    return ExtractedPair(scan, inputs.pickup_first, masked.image, masked.method, round(masked.confidence, 4),
+                         oracle_boxes)
+
+
+class MaskUncertain(EpisodeError):
+    """An estimated mask below ``mask.min_confidence``: the pair is rejected at stage 'mask' with its score."""
+
+    def __init__(self, confidence: float, message: str):
+        super().__init__("mask_uncertain", message)
+        self.confidence = confidence
 
 
 def _encode_png(image_rgb: np.ndarray) -> bytes:
@@ -432,7 +459,8 @@ def _encode_png(image_rgb: np.ndarray) -> bytes:
     return data.tobytes()
 
 
-def _pair_meta(scan: EpisodeScan, mask_method: str, n_target: int, n_destination: int, slot: int) -> dict:
+def _pair_meta(scan: EpisodeScan, extracted: ExtractedPair, n_target: int, n_destination: int, slot: int,
+               min_confidence: float) -> dict:
     pair = scan.pair
     return {
         "slot": slot,
@@ -446,7 +474,9 @@ def _pair_meta(scan: EpisodeScan, mask_method: str, n_target: int, n_destination
         "target_source": str(frame_path(pair.episode, pair.target_image_index)),
         "target_box": [float(v) for v in pair.target_box],
         "destination_box": [float(v) for v in pair.destination_box],
-        "mask_method": mask_method,
+        "mask_method": extracted.mask_method,
+        "mask_confidence": extracted.mask_confidence,
+        "mask_uncertain": extracted.mask_confidence < min_confidence,  # kept only with mask.uncertain = "keep"
         "instructions": [{"repeat_idx": a.repeat_idx, "text": a.task_desc} for a in pair.episode.annotations],
         "n_target_regions": n_target,
         "n_destination_regions": n_destination,
@@ -556,7 +586,8 @@ def _write_pair_images(out: Path, work: Path, chunk: int, pair: dict, pair_index
 
 def _pair_line(pair: dict, pair_index: int, row: int, n_target: int, n: int, images: dict) -> dict:
     keep = ("episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
-            "destination_image", "target_box", "destination_box", "mask_method", "instructions")
+            "destination_image", "target_box", "destination_box", "mask_method", "mask_confidence", "mask_uncertain",
+            "instructions")
     line = {name: pair[name] for name in keep}
     line.update(pair_index=pair_index, target_regions=[row, row + n_target],
                 destination_regions=[row + n_target, row + n], images=images)
@@ -596,7 +627,7 @@ def _split_and_sample(out: Path, pairs: list[dict], recipe: dict):
 
 def coverage_problems(episodes: int, pairs: Sequence[dict], rejects: Sequence[dict]) -> list[str]:
     """The invariant that nothing is lost or hidden: each of the ``episodes`` episode folders the scan found is in
-    exactly one of pairs.jsonl and the scan/extract lines of rejects.jsonl (a 'samples' reject is about a pair)."""
+    exactly one of pairs.jsonl and the scan/extract/mask lines of rejects.jsonl (a 'samples' reject is about a pair)."""
     ids = [p.get("episode") for p in pairs] + [r.get("episode") for r in rejects if r.get("stage") in PAIR_STAGES]
     problems = [f"episode {e} is {n} times in pairs.jsonl and the scan/extract rejects"
                 for e, n in sorted(Counter(ids).items()) if n > 1]
@@ -671,7 +702,7 @@ def _write_manifest(out: Path, request: BuildRequest, key: dict, source: dict, r
 def summary_from_manifest(out: Path) -> BuildSummary:
     manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
     rejects = Counter(r["reason"] for r in read_jsonl(out / "rejects.jsonl"))
-    pairs = sum(1 for _ in open(out / "pairs.jsonl", encoding="utf-8"))
-    return BuildSummary(out, pairs, rejects, manifest["counts"], manifest["shortfalls"],
-                        manifest["recall_at_positive_iou"])
+    pairs = read_jsonl(out / "pairs.jsonl")
+    return BuildSummary(out, len(pairs), rejects, manifest["counts"], manifest["shortfalls"],
+                        manifest["recall_at_positive_iou"], masks=confidence_summary(pairs))
 

@@ -133,6 +133,10 @@ def format_summary(summary) -> str:
                      f"{summary.shortfalls[split]:>6}")
     recall = ", ".join(f"{frame} {share:.1%}" for frame, share in summary.recall.items())
     lines.append(f"ground truth found at IoU >= positive threshold: {recall}")
+    if summary.masks:
+        from alfredfc.build.mask import format_confidence_summary
+
+        lines.append(format_confidence_summary(summary.masks, summary.rejects.get("mask_uncertain", 0)))
     if summary.rejects:
         reasons = ", ".join(f"{reason} {n}" for reason, n in sorted(summary.rejects.items()))
         lines.append(f"warning: {sum(summary.rejects.values())} episode(s) not in the dataset ({reasons}); "

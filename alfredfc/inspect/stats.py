@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from alfredfc.build.mask import confidence_summary, format_confidence_summary
 from alfredfc.inspect.contents import SPLITS, Contents, load_region_array
 from alfredfc.inspect.text import TextStats, text_stats
 
@@ -30,6 +31,7 @@ class SplitStats:
     object_types: dict[str, int]  # over the split's image pairs
     receptacle_types: dict[str, int]
     mask_methods: dict[str, int]
+    masks: dict  # mask.confidence_summary of the split's pairs
     regions_per_image: dict[str, dict[int, int]]  # frame -> {number of regions: images}
     iou_histograms: dict[str, list[int]]  # frame -> candidates per IOU_BIN_EDGES bin
 
@@ -41,6 +43,8 @@ class DatasetStats:
     splits: tuple[SplitStats, ...]
     pairs_without_samples: int
     shortfalls: object  # as the manifest records them
+    masks: dict  # mask.confidence_summary of every pair
+    mask_rejects: int  # rejects.jsonl lines with reason mask_uncertain
 
 
 def _sorted_counts(values) -> dict:
@@ -63,6 +67,7 @@ def _split_stats(split: str, samples: tuple[dict, ...], pairs: list[dict], iou: 
         object_types=_sorted_counts(pair["object_type"] for pair in pairs),
         receptacle_types=_sorted_counts(pair["receptacle_type"] for pair in pairs),
         mask_methods=_sorted_counts(pair["mask_method"] for pair in pairs),
+        masks=confidence_summary(pairs),
         regions_per_image=regions_per_image,
         iou_histograms=histograms,
     )
@@ -84,6 +89,8 @@ def dataset_stats(contents: Contents, tokenisation: str = "words") -> DatasetSta
         splits=tuple(splits),
         pairs_without_samples=len(by_episode.keys() - used),
         shortfalls=contents.manifest.get("shortfalls"),
+        masks=confidence_summary(list(contents.pairs)),
+        mask_rejects=sum(r["reason"] == "mask_uncertain" for r in contents.rejects()),
     )
 
 
@@ -138,11 +145,13 @@ def format_stats(stats: DatasetStats) -> str:
             f"  object types ({len(split.object_types)}): {_format_counts(split.object_types)}",
             f"  receptacle types ({len(split.receptacle_types)}): {_format_counts(split.receptacle_types)}",
             f"  mask methods: {_format_counts(split.mask_methods)}",
+            f"  {format_confidence_summary(split.masks)}",
         ]
         for frame in FRAMES:
             lines.append(f"  {frame} regions per image: {_format_regions(split.regions_per_image[frame])}")
         lines.append(f"  candidate IoU histogram, bins from {bins}:")
         for frame in FRAMES:
             lines.append(f"    {frame:<12} {' '.join(str(n) for n in split.iou_histograms[frame])}")
-    lines += ["", f"shortfalls: {stats.shortfalls if stats.shortfalls else 'none'}"]
+    lines += ["", format_confidence_summary(stats.masks, stats.mask_rejects),
+              f"shortfalls: {stats.shortfalls if stats.shortfalls else 'none'}"]
     return "\n".join(lines)

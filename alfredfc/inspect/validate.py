@@ -17,6 +17,7 @@ import numpy as np
 
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.build.label import box_iou, region_labels
+from alfredfc.build.pipeline import UNCERTAIN_POLICIES
 from alfredfc.build.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id, sample_labels
 from alfredfc.build.write import file_checksums, read_jsonl, read_manifest
 from alfredfc.environment import version_differences
@@ -28,7 +29,8 @@ MANIFEST_KEYS = ("name", "version", "format_version", "created_by", "recipe", "s
                  "counts", "shortfalls", "files")
 PAIR_FIELDS = {"pair_index": int, "episode": str, "alfred_split": str, "scene": int, "object_type": str,
                "receptacle_type": str, "target_image": str, "destination_image": str, "target_box": list,
-               "destination_box": list, "mask_method": str, "target_regions": list, "destination_regions": list,
+               "destination_box": list, "mask_method": str, "mask_confidence": float,
+               "mask_uncertain": bool, "target_regions": list, "destination_regions": list,
                "instructions": list, "images": dict}
 SAMPLE_FIELDS = typing.get_type_hints(Sample)
 # (columns, dtype) of each regions/ array; None = any; features' dtype is checked against the manifest
@@ -160,6 +162,31 @@ def check_pairs(out: Path, pairs: list[dict], arrays: dict[str, np.ndarray]) -> 
     problems += [f"pairs.jsonl: episode {e!r} has {n} pairs" for e, n in episodes.items() if n > 1]
     if rows is not None and sorted(covered) != _tiling(sorted(covered), rows):
         problems.append(f"pairs.jsonl: region ranges overlap or leave rows of regions/ ({rows} rows) unassigned")
+    return problems
+
+
+def check_masks(pairs: list[dict], mask_recipe: dict) -> list[str]:
+    """Each pair's mask confidence against its method and the recipe: replay masks are exact (1.0), a pair is
+    flagged mask_uncertain exactly when below mask.min_confidence, and none is when uncertain pairs are rejected."""
+    problems = []
+    threshold, policy = mask_recipe.get("min_confidence"), mask_recipe.get("uncertain")
+    if not _type_ok(threshold, float) or policy not in UNCERTAIN_POLICIES:
+        return [f"manifest.json: recipe mask.min_confidence {threshold!r} / mask.uncertain {policy!r} not usable"]
+    for line, pair in enumerate(pairs, start=1):
+        where = f"pairs.jsonl:{line}"
+        if not isinstance(pair, dict) or _schema(where, pair, PAIR_FIELDS):
+            continue  # reported by check_pairs
+        method, confidence, flagged = pair["mask_method"], pair["mask_confidence"], pair["mask_uncertain"]
+        if method not in ("replay", "estimated"):
+            problems.append(f"{where}: mask_method {method!r} is neither replay nor estimated")
+        elif not 0.0 <= confidence <= 1.0 or (method == "replay" and confidence != 1.0):
+            problems.append(f"{where}: mask_confidence {confidence!r} is not in [0, 1] (1.0 for replay masks)")
+        elif flagged != (confidence < threshold):
+            problems.append(f"{where}: mask_uncertain {flagged} disagrees with mask_confidence {confidence} and "
+                            f"mask.min_confidence {threshold}")
+        elif flagged and policy == "reject":
+            problems.append(f"{where}: an uncertain mask (confidence {confidence}) kept while mask.uncertain is "
+                            "'reject'")
     return problems
 
 
@@ -343,7 +370,7 @@ def _check_counts(manifest: dict, samples: dict[str, list[dict]]) -> list[str]:
 
 
 def check_coverage(out: Path, manifest: dict, pairs: list[dict]) -> list[str]:
-    """Every episode the build's scan found is in exactly one of pairs.jsonl and the scan/extract rejects."""
+    """Every episode the build's scan found is in exactly one of pairs.jsonl and the scan/extract/mask rejects."""
     from alfredfc.build.pipeline import coverage_problems
 
     episodes = (manifest.get("source") or {}).get("episodes")
@@ -389,6 +416,7 @@ def validate_dataset(out: Path) -> list[str]:
     samples = {split: tables[samples_path(Path(""), split).as_posix()] for split in SPLITS}
     problems += check_coverage(out, manifest, pairs)
     problems += check_pairs(out, pairs, arrays)
+    problems += check_masks(pairs, (manifest.get("recipe") or {}).get("mask", {}))
     problems += check_samples(pairs, samples, arrays, config)
     problems += check_splits(pairs, samples, manifest, config)
     return problems
