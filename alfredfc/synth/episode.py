@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from alfredfc.synth import language
@@ -102,8 +103,11 @@ class FrameRenderer:
         image = image[:, shot.crop_x:shot.crop_x + FRAME].copy()
         labels = labels[:, shot.crop_x:shot.crop_x + FRAME].copy()
         if shot.held:
-            held = replace(self.plan.target.thing, box=self.plan.held_box)
-            paint_things(image, labels, [held])
+            look = self.plan.look
+            gain = look.held_gain_pick if shot.state.startswith("pick") else look.held_gain_put
+            thing = self.plan.target.thing
+            rgb = tuple(int(min(c * gain, 255)) for c in thing.rgb)
+            paint_things(image, labels, [replace(thing, box=self.plan.held_box, rgb=rgb)])
         return np.clip(image, 0, 255).astype(np.uint8), labels
 
     def _render_canvas(self, state: str) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +123,27 @@ class FrameRenderer:
             objects = plan.put.objects + ((plan.placed,) if state == "put_placed" else ())
             things = furniture + [p.thing for p in objects]
         paint_things(image, labels, things)
+        if state == "put_placed":
+            _shade_on_placing(image, labels, plan)
         return image, labels
+
+
+def _shade_on_placing(image: np.ndarray, labels: np.ndarray, plan: EpisodePlan) -> None:
+    """What placing does in real frames: a shadow on the receptacle under and beside the placed object, and a
+    patch near the receptacle (glass, metal, marble) whose reflection changes; the label map does not change."""
+    look, receptacle = plan.look, plan.put.main.thing.label
+    x1, y1, x2, y2 = plan.placed.thing.box
+    shadow = np.zeros(labels.shape, np.uint8)
+    cv2.ellipse(shadow, ((x1 + x2) // 2, y2), (max((x2 - x1) * 2 // 3, 2), max((y2 - y1) // 4, 2)), 0, 0, 360, 1, -1)
+    image[shadow.astype(bool) & (labels == receptacle)] *= look.shadow_gain
+    gx1, gy1, gx2, gy2 = look.glare_box
+    glare = np.zeros(labels.shape, bool)
+    glare[gy1:gy2, gx1:gx2] = True
+    near = cv2.dilate(((labels == receptacle) | (labels == plan.placed.thing.label)).astype(np.uint8), _GLARE_GAP)
+    image[glare & ~near.astype(bool)] *= look.glare_gain
+
+
+_GLARE_GAP = np.ones((25, 25), np.uint8)  # real reflection changes lay over 9 px away from the receptacle mask
 
 
 def draw_episode(rng: np.random.Generator, scene_num: int

@@ -18,6 +18,16 @@ FRAME = 300
 CANVAS_W = 420
 VIEW_X = 60  # crop offset of the interaction view
 SLICED_FRACTION = 0.3  # of episodes whose target is sliceable
+# What real AI2-THOR frames of ALFRED trajectories show (../shared/alfred-real-pixels) that flat paint does not:
+HELD_GAIN = (0.6, 1.4)  # brightness of the held object per view: re-lit in every room and pose (median channel
+#                         change 27-48 between the held views of 4 of 5 real trials)
+SHADOW_GAIN = (0.85, 0.95)  # the receptacle darkens under and beside a placed object (real: the pixels within
+#                            7 px of it that change have a median brightness ratio of 0.86-1.02)
+GLARE_GAIN = (0.8, 1.2)  # a patch beside the receptacle (glass, metal, marble) changes brightness on placing
+#                         (real: 867 and 1785 px regions of median change 22-23, none on the receptacle mask)
+TINY_FRACTION = 0.15  # of placed targets seen tiny (a tomato slice: 50 px)
+TINY_SIDE = (6, 10)
+LARGE_HELD_FRACTION = 0.3  # of held objects that fill the bottom of the view (a held plate: the bottom half)
 
 
 @dataclass(frozen=True)
@@ -50,6 +60,17 @@ class Fact:
 
 
 @dataclass(frozen=True)
+class Look:
+    """The real-frame effects of one episode, drawn from its own rng so the layout's draws stay as they were."""
+
+    held_gain_pick: float  # multiplies the held object's colour in the pickup view
+    held_gain_put: float  # ... and in the put view
+    shadow_gain: float
+    glare_box: tuple[int, int, int, int]  # canvas coordinates, in the interaction view
+    glare_gain: float
+
+
+@dataclass(frozen=True)
 class EpisodePlan:
     scene_num: int
     room: Room
@@ -62,6 +83,7 @@ class EpisodePlan:
     facts: tuple[Fact, ...]
     agent_start: tuple[float, float, float, int]  # x, y, z, rotation
     random_seed: int
+    look: Look
 
 
 def plan_episode(rng: np.random.Generator, scene_num: int) -> EpisodePlan:
@@ -91,8 +113,38 @@ def plan_episode(rng: np.random.Generator, scene_num: int) -> EpisodePlan:
     facts = _facts(target, pick, put)
     start = (round(float(rng.uniform(-3, 3)) * 4) / 4, 0.9009992, round(float(rng.uniform(-3, 3)) * 4) / 4,
              int(rng.integers(4)) * 90)
-    return EpisodePlan(scene_num, room, target, placed, held_box, pick, put, sliced, facts, start,
-                       int(rng.integers(2**32)))
+    random_seed = int(rng.integers(2**32))
+    look_rng = np.random.default_rng([random_seed, 1])
+    if look_rng.random() < TINY_FRACTION:
+        placed = replace(placed, thing=replace(placed.thing, box=_tiny(look_rng, placed.thing.box)))
+    if look_rng.random() < LARGE_HELD_FRACTION:
+        held_box = _large_held_box(look_rng, target.thing.box)
+    return EpisodePlan(scene_num, room, target, placed, held_box, pick, put, sliced, facts, start, random_seed,
+                       _look(look_rng))
+
+
+def _look(rng: np.random.Generator) -> Look:
+    w, h = int(rng.integers(20, 80)), int(rng.integers(20, 80))
+    gx, gy = VIEW_X + int(rng.integers(0, FRAME - w)), int(rng.integers(0, FRAME - h))
+    return Look(float(rng.uniform(*HELD_GAIN)), float(rng.uniform(*HELD_GAIN)), float(rng.uniform(*SHADOW_GAIN)),
+                (gx, gy, gx + w, gy + h), float(rng.uniform(*GLARE_GAIN)))
+
+
+def _tiny(rng: np.random.Generator, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The placed target far from the camera: a few pixels, standing where it stood."""
+    side = int(rng.integers(TINY_SIDE[0], TINY_SIDE[1] + 1))
+    cx = (box[0] + box[2]) // 2
+    return cx - side // 2, box[3] - side, cx - side // 2 + side, box[3]
+
+
+def _large_held_box(rng: np.random.Generator, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """A held object near the camera that fills the bottom of the view and is cut by the frame's lower edge."""
+    w, h = box[2] - box[0], box[3] - box[1]
+    width = int(rng.uniform(170, 260))
+    height = min(max(width * h // max(w, 1), 60), 170)
+    cx = FRAME // 2 + int(rng.integers(-20, 21))
+    bottom = FRAME + int(rng.integers(0, 40))
+    return cx - width // 2, bottom - height, cx - width // 2 + width, bottom
 
 
 class _Labels:
