@@ -63,12 +63,15 @@ def real_rows(real: Path) -> list[dict]:
         for put in entry["puts"]:
             pair = by_put[put["put_low_idx"]]
             truth = cv2.imread(str(truth_dir / put["truth_mask"]), cv2.IMREAD_GRAYSCALE) > 127
-            nearest = cv2.imread(str(truth_dir / put["truth_mask_nearest"]), cv2.IMREAD_GRAYSCALE) > 127
             row = score(load_mask_inputs(pair, use_replay=False), truth)
-            try:
-                row["replay_iou"] = iou(replay_mask(load_mask_inputs(pair)), nearest)
-            except EpisodeError as error:  # the replay's colour table lacks this object's id
-                row["replay_iou"], row["replay_error"] = None, error.reason
+            row["replay_iou"], row["replay_error"] = None, "no_replay_files"
+            with_replay = load_mask_inputs(pair)
+            if with_replay.instance_mask is not None and "truth_mask_nearest" in put:
+                nearest = cv2.imread(str(truth_dir / put["truth_mask_nearest"]), cv2.IMREAD_GRAYSCALE) > 127
+                try:
+                    row["replay_iou"] = iou(replay_mask(with_replay), nearest)
+                except EpisodeError as error:  # the replay's colour table lacks this object's id
+                    row["replay_error"] = error.reason
             row["name"] = f"{trial_dir} {put['object_type']}->{put['receptacle_type']} (put {put['put_low_idx']})"
             rows.append(row)
     return rows
@@ -89,11 +92,15 @@ def synthetic_rows(root: Path, with_pickup_frames: bool) -> list[dict]:
     return rows
 
 
+def kept_mean(rows: list[dict], min_confidence: float) -> str:
+    kept = [row["iou"] for row in rows if row["found"] and row["confidence"] >= min_confidence]
+    return f"{np.mean(kept):.3f}" if kept else "-"
+
+
 def summarise(label: str, rows: list[dict], min_confidence: float) -> str:
     kept = [row for row in rows if row["found"] and row["confidence"] >= min_confidence]
-    kept_iou = f"{np.mean([row['iou'] for row in kept]):.3f}" if kept else "-"
-    return (f"{label:28s} placements={len(rows)} mean_iou_all={np.mean([row['iou'] for row in rows]):.3f} "
-            f"kept={len(kept)} mean_iou_kept={kept_iou} "
+    return (f"{label:30s} placements={len(rows)} mean_iou_all={np.mean([row['iou'] for row in rows]):.3f} "
+            f"kept={len(kept)} mean_iou_kept={kept_mean(rows, min_confidence)} "
             f"rejected_uncertain={sum(row['found'] and row['confidence'] < min_confidence for row in rows)} "
             f"not_found={sum(not row['found'] for row in rows)} "
             f"kept_still_half_visible={sum(row['visible'] > 0.5 for row in kept)}")
@@ -108,9 +115,10 @@ def main() -> None:
     parser.add_argument("--min-confidence", type=float,
                         default=float(load_recipe(DEFAULT_RECIPE)["mask"]["min_confidence"]))
     args = parser.parse_args()
-    summaries = []
+    summaries, means = [], {}
     if args.real.is_dir():
         rows = real_rows(args.real)
+        means["real"] = kept_mean(rows, args.min_confidence)
         for row in rows:
             kept = "kept" if row["found"] and row["confidence"] >= args.min_confidence else "REJECTED"
             replay = f"{row['replay_iou']:.3f}" if row["replay_iou"] is not None else row["replay_error"]
@@ -118,8 +126,9 @@ def main() -> None:
                   f"still_visible={row['visible']:.2f} replay_iou={replay}")
         summaries.append(summarise("real frames, estimated", rows, args.min_confidence))
         replayed = [row["replay_iou"] for row in rows if row["replay_iou"] is not None]
-        summaries.append(f"{'real frames, replay':28s} placements={len(replayed)} mean_iou={np.mean(replayed):.3f} "
-                         f"(colour table lacks the id: {len(rows) - len(replayed)})")
+        if replayed:
+            summaries.append(f"{'real frames, replay':30s} placements={len(replayed)} "
+                             f"mean_iou={np.mean(replayed):.3f} (not replayed: {len(rows) - len(replayed)})")
     else:
         print(f"{args.real}: not found, real frames skipped")
     with tempfile.TemporaryDirectory() as scratch:
@@ -129,9 +138,12 @@ def main() -> None:
             generate_root(root, args.episodes, args.seed, replay_masks=True)
         for with_pickup in (True, False):
             label = "synthetic, with pickup frames" if with_pickup else "synthetic, put block only"
-            summaries.append(summarise(label, synthetic_rows(root, with_pickup), args.min_confidence))
+            rows = synthetic_rows(root, with_pickup)
+            means[label.removeprefix("synthetic, ")] = kept_mean(rows, args.min_confidence)
+            summaries.append(summarise(label, rows, args.min_confidence))
     print(f"min_confidence {args.min_confidence}")
     print("\n".join(summaries))
+    print("summary: estimated-mask mean IoU of the kept masks: " + ", ".join(f"{k} {v}" for k, v in means.items()))
 
 
 if __name__ == "__main__":
