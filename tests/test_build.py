@@ -20,7 +20,8 @@ from alfredfc.cli import main
 from conftest import build_args
 
 PAIR_FIELDS = {"pair_index", "episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
-               "destination_image", "target_box", "destination_box", "mask_method", "target_regions",
+               "destination_image", "target_box", "destination_box", "mask_method", "mask_confidence",
+               "mask_uncertain", "target_regions",
                "destination_regions", "instructions", "images"}
 SAMPLE_FIELDS = {"sample_id", "split", "episode", "repeat_idx", "instruction", "instruction_episode", "target_region",
                  "destination_region", "target_iou", "destination_iou", "y_targ", "y_dest", "y", "negative_kind"}
@@ -61,7 +62,7 @@ def test_build_writes_the_contract(built_dataset, synth_root):
         truth = scans[pair["episode"]].pair
         assert pair["target_image"] == truth.target_image and pair["destination_image"] == truth.destination_image
         assert tuple(pair["target_box"]) == tuple(truth.target_box)
-        assert pair["mask_method"] == "replay"
+        assert pair["mask_method"] == "replay" and pair["mask_confidence"] == 1.0 and not pair["mask_uncertain"]
         for frame, code in (("target", 0), ("destination", 1)):
             start, stop = pair[f"{frame}_regions"]
             assert (regions["pair_index"][start:stop] == index).all() and (regions["frame"][start:stop] == code).all()

@@ -1,7 +1,9 @@
 """Masking the placed object: exact from replay instance masks, estimated from the put block's frames."""
 
 import json
+import shutil
 from dataclasses import replace
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -221,3 +223,58 @@ def test_synthetic_root_replay_and_estimate(tmp_path):
         if estimate.confidence >= MIN_CONFIDENCE:
             kept.append(_iou(estimate.object_mask, exact.object_mask))
     assert len(kept) >= 2 and np.mean(kept) >= 0.8  # measured: 2 kept (IoU 0.82, 0.99), 4 uncertain or not found
+
+
+def _one_frame_per_action(episode_dir: Path, low_actions: int) -> None:
+    """Rewrite a replay as augment_trajectories.py without --time_delays writes it: one frame per low action (the
+    view before it), then ten unlisted frames of the final state; its images list no longer lines up with
+    raw_images/."""
+    augmented = episode_dir / "augmented_traj_data.json"
+    data = json.loads(augmented.read_text())
+    masks = episode_dir / "instance_masks"
+    old = {k: cv2.imread(str(masks / f"{Path(i['image_name']).stem}.png")) for k, i in enumerate(data["images"])}
+    firsts = [min(k for k, i in enumerate(data["images"]) if i["low_idx"] == low) for low in range(low_actions)]
+    shutil.rmtree(masks)
+    masks.mkdir()
+    final = old[len(old) - 1]
+    for index in range(low_actions + 10):
+        cv2.imwrite(str(masks / f"{index:09d}.png"), old[firsts[index]] if index < low_actions else final)
+    data["images"] = [{"high_idx": data["images"][firsts[k]]["high_idx"], "image_name": f"{k:09d}.png",
+                       "low_idx": k} for k in range(low_actions)]
+    augmented.write_text(json.dumps(data))
+
+
+def test_replay_frames_are_found_through_the_augmented_images_list(tmp_path):
+    from alfredfc.alfred.walk import walk_episodes
+    from alfredfc.build.mask import load_mask_inputs, replay_mask
+    from alfredfc.synth import generate_root
+
+    generate_root(tmp_path, 3, seed=1, replay_masks=True)
+    for scan in walk_episodes(tmp_path):
+        exact = replay_mask(load_mask_inputs(scan.pair))
+        _one_frame_per_action(scan.pair.episode.episode_dir, len(json.loads(scan.traj_path.read_text())["plan"]
+                                                                       ["low_actions"]))
+        inputs = load_mask_inputs(scan.pair)
+        assert inputs.replay.image_names != scan.pair.episode.image_names
+        np.testing.assert_array_equal(replay_mask(inputs), exact)
+        assert mask_placed_object(inputs).confidence == 1.0
+
+
+def test_a_non_square_instance_mask_is_a_clean_reject_naming_the_file(tmp_path):
+    png = tmp_path / "000000007.png"
+    cv2.imwrite(str(png), np.zeros((600, 800, 3), np.uint8))
+    with pytest.raises(EpisodeError) as error:
+        read_instance_mask(png)
+    assert error.value.reason == "bad_instance_mask" and str(png) in error.value.message and "800x600" in str(error.value)
+    cv2.imwrite(str(png), np.zeros((320, 320, 3), np.uint8))  # any square size: the real replay's is 320
+    assert read_instance_mask(png).shape == (320, 320, 3)
+
+
+def test_half_a_replay_is_missing_replay(tmp_path):
+    from alfredfc.build.mask import read_replay
+
+    assert read_replay(tmp_path) is None
+    (tmp_path / "instance_masks").mkdir()
+    with pytest.raises(EpisodeError) as error:
+        read_replay(tmp_path)
+    assert error.value.reason == "missing_replay" and "augmented_traj_data.json" in error.value.message

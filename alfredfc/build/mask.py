@@ -63,6 +63,7 @@ class MaskInputs:
     color_to_object_id: dict[tuple[int, int, int], str] | None = None
     placed_object_id: str | None = None  # the PutObject's objectId
     receptacle_id: str | None = None  # its receptacleObjectId: shown by the frame's instance mask when it fits
+    replay: Replay | None = None  # the episode's replay outputs, when the instance mask came from them
     source: str = ""  # what these frames are (episode or file), for error messages
 
 
@@ -90,17 +91,13 @@ class MaskedFrame:
 
 
 def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs:
-    """The frames the masking needs, read from the episode folder; replay data when the episode was replayed
-    (``instance_masks/`` or ``augmented_traj_data.json`` is there: then both files must be usable).
+    """The frames the masking needs, read from the episode folder, and the replay instance mask of the after-place
+    view when the episode was replayed (``read_replay``).
 
-    Frames used: the PickupObject block's first and last, the PutObject block's first and last. The replay
-    instance mask is ``instance_masks/<stem of the after-place frame>.png``.
+    Frames used: the PickupObject block's first and last, the PutObject block's first and last.
     """
     episode = pair.episode
-    after_place_stem = Path(episode.image_names[pair.put.last_image]).stem
-    instance_path = episode.episode_dir / INSTANCE_MASKS_DIR / f"{after_place_stem}.png"
-    augmented_path = episode.episode_dir / AUGMENTED_TRAJ
-    replay = use_replay and (os.path.lexists(instance_path.parent) or os.path.lexists(augmented_path))
+    replay = read_replay(episode.episode_dir) if use_replay else None
     return MaskInputs(
         after_place=load_frame(frame_path(episode, pair.put.last_image)),
         put_block_first=load_frame(frame_path(episode, pair.put.first_image)),
@@ -108,12 +105,67 @@ def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs
         pickup_first=load_frame(frame_path(episode, pair.pickup.first_image)),
         pickup_held=load_frame(frame_path(episode, pair.pickup.last_image)),
         pickup_mask=decode_rle(pair.pickup.mask_rle),
-        instance_mask=read_instance_mask(instance_path) if replay else None,
-        color_to_object_id=read_color_to_object_id(augmented_path) if replay else None,
+        instance_mask=read_instance_mask(replay.after(pair.put.low_idx)) if replay else None,
+        color_to_object_id=replay.color_to_object_id if replay else None,
         placed_object_id=pair.put.object_id,
         receptacle_id=pair.put.receptacle_id,
-        source=str(instance_path if replay else episode.episode_dir),
+        replay=replay,
+        source=str(replay.after(pair.put.low_idx) if replay else episode.episode_dir),
     )
+
+
+@dataclass(frozen=True)
+class Replay:
+    """What ALFRED's ``gen/scripts/augment_trajectories.py`` wrote beside ``raw_images/``: ``instance_masks/`` and
+    ``augmented_traj_data.json``, whose own ``images`` list names the replay's frames. That list need not line up
+    with ``raw_images/``: without ``--time_delays`` the script saves one frame per low action (the view before it)
+    and ten unlisted frames of the final state after the last one; with ``--smooth_nav --time_delays`` it saves
+    as many as the download (a PutObject: 5 before, 10 after)."""
+
+    directory: Path  # the episode folder
+    image_names: tuple[str, ...]
+    low_indices: tuple[int, ...]
+    color_to_object_id: dict[tuple[int, int, int], str]
+
+    def before(self, low_idx: int) -> Path:
+        """Instance mask of the view just before low action ``low_idx``: the first frame of its block."""
+        return self._mask(self._block(low_idx)[0])
+
+    def after(self, low_idx: int) -> Path:
+        """Instance mask of the view just after low action ``low_idx``: the last frame of its block, or, when the
+        block is that one frame before the action, the next frame saved (listed, or the first trailing one)."""
+        block = self._block(low_idx)
+        return self._mask(block[-1] if len(block) > 1 else block[0] + 1)
+
+    def _block(self, low_idx: int) -> list[int]:
+        block = [k for k, low in enumerate(self.low_indices) if low == low_idx]
+        if not block:
+            raise EpisodeError("bad_replay", f"{self.directory / AUGMENTED_TRAJ}: its images list has no frame of "
+                                             f"low action {low_idx}")
+        return block
+
+    def _mask(self, index: int) -> Path:
+        name = self.image_names[index] if index < len(self.image_names) else f"{index:09d}.png"
+        return self.directory / INSTANCE_MASKS_DIR / f"{Path(name).stem}.png"
+
+
+def read_replay(episode_dir: Path) -> Replay | None:
+    """The episode's replay outputs; None when it has neither; 'missing_replay' when it has only one of them,
+    'bad_replay' when the augmented file has no usable ``images`` list or colour table."""
+    masks, augmented = episode_dir / INSTANCE_MASKS_DIR, episode_dir / AUGMENTED_TRAJ
+    if not masks.exists() and not augmented.exists():
+        return None
+    if not masks.is_dir() or not augmented.is_file():
+        missing = augmented if masks.is_dir() else masks
+        raise EpisodeError("missing_replay", f"{missing}: missing, though the other replay output "
+                                             f"({INSTANCE_MASKS_DIR}/ or {AUGMENTED_TRAJ}) is there")
+    data = _read_augmented(augmented)
+    images = data.get("images")
+    if not isinstance(images, list) or not all(isinstance(i, dict) and isinstance(i.get("image_name"), str)
+                                               and isinstance(i.get("low_idx"), int) for i in images):
+        raise EpisodeError("bad_replay", f"{augmented}: no images list of {{'image_name', 'low_idx'}} entries")
+    return Replay(episode_dir, tuple(i["image_name"] for i in images), tuple(i["low_idx"] for i in images),
+                  _color_table(data, augmented))
 
 
 def mask_placed_object(inputs: MaskInputs, fill: str = "zeros") -> MaskedFrame:
@@ -259,17 +311,19 @@ def _dilate(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
 
 
 def confidence_summary(pairs: list[dict]) -> dict:
-    """Mask methods and estimated-mask confidence over ``pairs.jsonl`` lines, for ``build`` and ``stats``."""
-    scores = [pair["mask_confidence"] for pair in pairs if pair["mask_method"] == "estimated"]
-    return {"replay": sum(pair["mask_method"] == "replay" for pair in pairs), "estimated": len(scores),
+    """Mask methods and estimated-mask confidence over ``pairs.jsonl`` lines, for ``build`` and ``stats`` (lines of
+    an output built before confidences were recorded count as estimated without a score)."""
+    estimated = [pair for pair in pairs if pair["mask_method"] == "estimated"]
+    scores = [pair["mask_confidence"] for pair in estimated if "mask_confidence" in pair]
+    return {"replay": sum(pair["mask_method"] == "replay" for pair in pairs), "estimated": len(estimated),
             "min_confidence": min(scores) if scores else None,
             "mean_confidence": round(sum(scores) / len(scores), 4) if scores else None,
-            "uncertain_kept": sum(bool(pair["mask_uncertain"]) for pair in pairs)}
+            "uncertain_kept": sum(bool(pair.get("mask_uncertain")) for pair in pairs)}
 
 
 def format_confidence_summary(summary: dict, rejected: int | None = None) -> str:
     text = f"masks: replay {summary['replay']}, estimated {summary['estimated']}"
-    if summary["estimated"]:
+    if summary["min_confidence"] is not None:
         text += (f" (confidence min {summary['min_confidence']:.2f}, mean {summary['mean_confidence']:.2f}; "
                  f"{summary['uncertain_kept']} kept flagged mask_uncertain)")
     return text + (f", {rejected} rejected as mask_uncertain" if rejected is not None else "")
@@ -293,12 +347,23 @@ def fill_region(image: np.ndarray, mask: np.ndarray, fill: str = "zeros") -> np.
 def read_color_to_object_id(augmented_traj_path: Path) -> dict[tuple[int, int, int], str]:
     """``scene.color_to_object_type`` of an ``augmented_traj_data.json``: ``{(r, g, b): objectID}``."""
     path = Path(augmented_traj_path)
-    raw = read_input(path, "missing_replay", "bad_replay")
+    return _color_table(_read_augmented(path), path)
+
+
+def _read_augmented(path: Path) -> dict:
     try:
-        data = json.loads(raw)
-        table = data["scene"]["color_to_object_type"]
-        items = table.items()
-    except (ValueError, RecursionError, KeyError, TypeError, AttributeError) as error:
+        data = json.loads(read_input(path, "missing_replay", "bad_replay"))
+    except (ValueError, RecursionError) as error:
+        raise EpisodeError("bad_replay", f"{path}: not JSON ({error!r})") from None
+    if not isinstance(data, dict):
+        raise EpisodeError("bad_replay", f"{path}: the top level is not an object")
+    return data
+
+
+def _color_table(data: dict, path: Path) -> dict[tuple[int, int, int], str]:
+    try:
+        items = data["scene"]["color_to_object_type"].items()
+    except (KeyError, TypeError, AttributeError) as error:
         raise EpisodeError("bad_replay", f"{path}: no scene.color_to_object_type table ({error!r})") from None
     colors = {}
     for key, value in items:
@@ -311,8 +376,9 @@ def read_color_to_object_id(augmented_traj_path: Path) -> dict[tuple[int, int, i
 
 
 def read_instance_mask(path: Path) -> np.ndarray:
-    """An instance mask PNG as cv2.imread gives it (the channel order of the colour keys), HxWx3 uint8, square
-    (this is the one place its shape is checked); 'missing_replay' or 'bad_instance_mask' naming the file."""
+    """An instance mask PNG as cv2.imread gives it (the channel order of the colour keys), HxWx3 uint8, of any
+    square size (the replay writes 600x600; resized nearest where used; this is the one place its shape is
+    checked); 'missing_replay' or 'bad_instance_mask' naming the file."""
     return decode_image(read_input(path, "missing_replay", "bad_instance_mask"), path, "bad_instance_mask")
 
 

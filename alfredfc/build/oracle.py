@@ -17,10 +17,8 @@ import numpy as np
 from alfredfc.alfred.records import FRAME_SIZE, EpisodeError, PickPlacePair
 from alfredfc.alfred.rle import mask_box
 from alfredfc.alfred.trajectory import object_type
-from alfredfc.build.mask import read_color_to_object_id, read_instance_mask
-
-INSTANCE_MASKS = "instance_masks"
-AUGMENTED_TRAJ = "augmented_traj_data.json"
+from alfredfc.build.mask import AUGMENTED_TRAJ, Replay, read_color_to_object_id, read_instance_mask
+from alfredfc.build.mask import INSTANCE_MASKS_DIR as INSTANCE_MASKS
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,17 +74,19 @@ def visible_objects(replay: ReplayFiles, hidden: np.ndarray | None, min_area: in
     return boxes, classes
 
 
-def oracle_boxes(pair: PickPlacePair, destination: ReplayFiles | None, placed_object_mask: np.ndarray,
-                 class_names: Sequence[str], min_area: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+def oracle_boxes(pair: PickPlacePair, replay: Replay | None, destination_mask: np.ndarray | None,
+                 placed_object_mask: np.ndarray, class_names: Sequence[str],
+                 min_area: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
     """Oracle regions of the target frame and of the masked destination frame (the placed object excluded).
 
-    ``destination`` is the replay data the masking already read; only the target frame's mask is read here.
+    ``replay`` and ``destination_mask`` are what the masking already read; the target frame's instance mask is
+    the replay's view before the PickupObject, found through its own images list (``Replay.before``).
     """
     episode_dir = pair.episode.episode_dir
-    if destination is None:
+    if replay is None or destination_mask is None:
         raise EpisodeError("missing_replay", f"{episode_dir}: neither {INSTANCE_MASKS}/ nor {AUGMENTED_TRAJ} is "
                                              "there; the oracle region source needs replayed episodes")
-    target_mask = episode_dir / INSTANCE_MASKS / f"{pair.target_image_index:09d}.png"
-    target = ReplayFiles(read_instance_mask(target_mask), destination.color_to_object_id)
+    target = ReplayFiles(read_instance_mask(replay.before(pair.pickup.low_idx)), replay.color_to_object_id)
+    destination = ReplayFiles(destination_mask, replay.color_to_object_id)
     return (visible_objects(target, None, min_area, class_names),
             visible_objects(destination, placed_object_mask, min_area, class_names))

@@ -66,6 +66,14 @@ PAIR_STAGES = ("scan", "extract", "mask")  # rejects of these stages never becam
 UNCERTAIN_POLICIES = ("reject", "keep")  # mask.uncertain: what happens to an estimated mask below min_confidence
 
 
+class MaskUncertain(EpisodeError):
+    """An estimated mask below ``mask.min_confidence``: the pair is rejected at stage 'mask' with its score."""
+
+    def __init__(self, confidence: float, message: str):
+        super().__init__("mask_uncertain", message)
+        self.confidence = confidence
+
+
 class BuildError(RuntimeError):
     """The build cannot start or go on (bad arguments, a foreign output folder, --strict with rejects)."""
 
@@ -436,20 +444,11 @@ def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) ->
                             f"{masked.confidence:.3f} < mask.min_confidence {min_confidence}")
     oracle_boxes = None
     if recipe["regions"]["source"] == "oracle":
-        replay = (oracle.ReplayFiles(inputs.instance_mask, inputs.color_to_object_id)
-                  if inputs.instance_mask is not None else None)
-        oracle_boxes = oracle.oracle_boxes(pair, replay, masked.object_mask, class_names,
-                                           int(recipe["regions"]["oracle_min_area"]))
+        oracle_boxes = oracle.oracle_boxes(pair, inputs.replay, inputs.instance_mask, masked.object_mask,
+                                           class_names, int(recipe["regions"]["oracle_min_area"]))
     return ExtractedPair(scan, inputs.pickup_first, masked.image, masked.method, round(masked.confidence, 4),
                          oracle_boxes)
 
-
-class MaskUncertain(EpisodeError):
-    """An estimated mask below ``mask.min_confidence``: the pair is rejected at stage 'mask' with its score."""
-
-    def __init__(self, confidence: float, message: str):
-        super().__init__("mask_uncertain", message)
-        self.confidence = confidence
 
 
 def _encode_png(image_rgb: np.ndarray) -> bytes:
