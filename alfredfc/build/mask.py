@@ -1,21 +1,46 @@
-"""Remove the placed target object from the after-place frame.
+"""Remove the placed target object from the after-place frame, and say how sure the estimate is.
 
 The after-place frame (last frame of the PutObject block) shows the target on the destination; the dataset wants
 the destination alone, so the target's pixels are filled.
 
 Two ways to find them:
 
-- ``replay`` (exact): ALFRED's replay script writes instance masks; the target is the colour whose ``objectID`` in
-  ``scene.color_to_object_type`` is the PutObject's ``objectId``.
-- ``estimated``: the camera does not move within the PutObject block, so comparing its first frame (object still
-  held) with its last (object on the receptacle) shows two changes: the held object leaving the view and the
-  placed object appearing. The held object stays at the same place on screen in every view, so pixels that changed
-  when it was lifted (first vs last frame of the PickupObject block, minus its place before the grasp, the
-  PickupObject mask) and look the same in the first put frame are the held object; its changes are dropped. Where
-  it was, the last put frame shows what it hid; pixels there whose colour does not occur around it are the placed
-  object put right behind it. What remains and touches the receptacle (the PutObject mask, which lacks the pixels
-  the held object hid) is the placed object. Without the pickup frames only changed regions that lie mostly on
-  the receptacle mask are kept (weaker: an object standing on top of a receptacle is missed).
+- ``replay`` (exact, confidence 1.0): ALFRED's ``gen/scripts/augment_trajectories.py`` writes instance masks; the
+  target is the colour whose ``objectID`` in ``scene.color_to_object_type`` is the PutObject's ``objectId``. The
+  replay's frame is found through ``augmented_traj_data.json``'s own images list (``Replay``), not by the raw
+  frame's name.
+- ``estimated``: from the raw frames and the two interaction masks. Each rule below, with what the real AI2-THOR
+  frames of ``../shared/alfred-real-pixels`` showed (7 placements; ``bench/bench_mask.py`` prints the figures):
+
+  1. The camera does not move within an interaction block, so the first and last frame of the PutObject block
+     differ where the held object left the view and where the placed object appeared (plus shadows and
+     reflections). A change is a channel difference above CHANGE_THRESHOLD (10): a real placed plate in a dim
+     fridge changes by a median of 19 only (the former threshold, 28, kept 99 of its 3957 pixels), while still
+     pixels away from the objects stay under 3-25 (99th percentile); specks are opened away.
+  2. The held object is found by its region, never its colour: it sits at a fixed place on screen while held,
+     but is re-lit in every room and pose (its pixels change by a median of 27-48 between the held views of 4 of
+     5 real trials, so "looks the same in both views" found no held object and took it leaving the view for the
+     placed object: IoU 0.006 on Plate -> Fridge). Its region is what the grasp changed (first vs last frame of
+     the PickupObject block, above LIFT_THRESHOLD) minus where the object lay before it (the PickupObject mask,
+     widened), closed and hole-filled, then grown over the put block's changes touching it: this covers 98-100%
+     of the true held region on 6 of the 7 real placements (a thin knife at the frame's edge: 40%). Its changes
+     are dropped. Without the pickup frames, the changed regions lying mostly off the receptacle are taken for it.
+  3. Where the held object was, the after-place frame shows what it hid: the scene, whose colours occur around the
+     held region, or the placed object put right behind it (colours not around it). No real placement lay behind
+     the held object on screen; synthetic ones do, and such a mask is flagged by the ``clear`` term below.
+  4. The placed object rests on the receptacle (the PutObject mask, taken in the put view) or on what the held
+     object hid: a changed region is kept only where it touches them (within _REACH). Reflections that change on
+     placing (regions of 867 and 1785 px on the real steel sink) lie away from them and are dropped.
+  5. A kept region keeps its pixels changed by more than RELATIVE_CHANGE (0.2) of its own strong change (90th
+     percentile): the faint halo around a real object (blur, soft shadow) went with it (kept-mask mean IoU on the
+     real frames 0.841 -> 0.849; the 50 px tomato slice 0.74 -> 0.81).
+
+  ``MaskEstimate.confidence`` is the least of three measured shares: ``on_receptacle`` (columns whose lowest mask
+  pixel rests on the receptacle or held region), ``whole`` (the largest connected part: a mask in pieces saw the
+  object only where it differs from what it stands on) and ``clear`` (the share off the held region, where the
+  object is found by colour alone). On the real frames the 6 masks of IoU 0.71-0.99 score 0.82-1.00, the wrong
+  one (a grey knife in a steel sink, IoU 0.36, 57% of it left visible) 0.56; the recipe's ``mask.min_confidence``
+  (0.75) rejects it or, with ``mask.uncertain = "keep"``, flags it.
 """
 
 from __future__ import annotations
@@ -72,9 +97,9 @@ class MaskEstimate:
     """An estimated placed-object mask and the measured terms of its confidence, each in [0, 1]."""
 
     mask: np.ndarray  # bool HxW
-    on_receptacle: float  # share of the mask on the receptacle or the held object's place, as seen before the put
+    on_receptacle: float  # share of the mask's columns whose lowest pixel rests on the receptacle or held region
     whole: float  # share of the mask in its largest connected part (a split mask saw the object only in parts)
-    clear: float  # share of the mask's outline away from the held object's region (it may go on behind it)
+    clear: float  # share of the mask off the held object's region (where it is found by colour alone)
 
     @property
     def confidence(self) -> float:
@@ -219,27 +244,25 @@ def _colour_pixels(instance: np.ndarray, colors) -> np.ndarray:
 
 def estimate_mask(inputs: MaskInputs) -> MaskEstimate:
     """The placed object's pixels and the terms of their confidence (see the module doc for each rule)."""
-    changed = _open(_channel_difference(inputs.after_place, inputs.put_block_first) > CHANGE_THRESHOLD)
+    difference = _channel_difference(inputs.after_place, inputs.put_block_first)
+    changed = _open(difference > CHANGE_THRESHOLD)  # rule 1
     receptacle = inputs.receptacle_mask
     if inputs.pickup_first is not None and inputs.pickup_held is not None:
-        held = _held_region(inputs, changed)
+        held = _held_region(inputs, changed)  # rule 2
     else:
         held = _off_receptacle(changed, receptacle)
     held_zone = _dilate(held, _REACH)
-    # where the held object was, the after-place frame shows what it hid: the scene, whose colours are those
-    # around it, or the placed object put right behind it
-    behind = _open(held & ~_colours_around(held, inputs.put_block_first, inputs.after_place))
+    behind = _open(held & ~_colours_around(held, inputs.put_block_first, inputs.after_place))  # rule 3
     candidates = (changed & ~held_zone) | behind
     support = _dilate(receptacle | held, _REACH)
     count, components, stats, _ = cv2.connectedComponentsWithStats(candidates.astype(np.uint8), connectivity=8)
     on_support = np.bincount(components[support], minlength=count)
-    difference = _channel_difference(inputs.after_place, inputs.put_block_first)
     placed = np.zeros_like(candidates)
     for label in range(1, count):
-        if stats[label, cv2.CC_STAT_AREA] >= MIN_REGION_PIXELS and on_support[label] > 0:
+        if stats[label, cv2.CC_STAT_AREA] >= MIN_REGION_PIXELS and on_support[label] > 0:  # rule 4
             region = components == label
             strong = np.percentile(difference[region], 90)
-            placed |= region & (difference > RELATIVE_CHANGE * strong)
+            placed |= region & (difference > RELATIVE_CHANGE * strong)  # rule 5
     placed = _open(placed)
     if not placed.any():
         raise EpisodeError("mask_not_found",
