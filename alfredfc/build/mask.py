@@ -325,10 +325,6 @@ def _largest_share(mask: np.ndarray) -> float:
     return float(areas.max() / areas.sum()) if len(areas) else 0.0
 
 
-def _outline(mask: np.ndarray) -> np.ndarray:
-    return mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-
-
 def _dilate(mask: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
 

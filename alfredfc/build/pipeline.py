@@ -54,7 +54,7 @@ from alfredfc.build.write import (
 )
 from alfredfc.environment import build_environment
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: pairs.jsonl has mask_confidence and mask_uncertain
 CHUNK_PAIRS = 16  # pairs per resumable unit of work
 WORK = ".work"
 SHARD_MARKER = "shard.json"  # under OUT/.work of a shard build: written when all of its chunks are done

@@ -2,6 +2,8 @@
 
 Everything is drawn in a canvas wider than a frame (CANVAS_W x FRAME); interaction frames are the crop at VIEW_X,
 navigation frames other crops of the same canvas, so the viewpoint is fixed across each interaction block.
+An episode's ``Look`` adds what real AI2-THOR frames do (HELD_GAIN ... LARGE_HELD_FRACTION below), so that the
+masking benchmark on synthetic roots does not flatter the estimator.
 """
 
 from __future__ import annotations
