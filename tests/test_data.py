@@ -63,7 +63,8 @@ def write_tiny_dataset(root: Path, seed: int, pairs=(40, 12, 12), regions_per_fr
             "object_type": OBJECTS[obj], "receptacle_type": classes[rec],
             "target_image": "000000001.jpg", "destination_image": "000000009.jpg",
             "target_box": arrays["boxes"][truth_rows[0]], "destination_box": arrays["boxes"][truth_rows[1]],
-            "mask_method": "ground_truth", "target_regions": ranges[0], "destination_regions": ranges[1],
+            "mask_method": "ground_truth", "mask_confidence": 1.0,
+            "mask_uncertain": False, "target_regions": ranges[0], "destination_regions": ranges[1],
             "instructions": [{"repeat_idx": i, "text": t} for i, t in enumerate(texts)],
             "images": {"target": f"images/{index:06d}-target.jpg", "destination": f"images/{index:06d}-destination.png"},
             "_truth_rows": truth_rows, "_classes": (int(obj), int(rec)),
@@ -109,7 +110,7 @@ def write_tiny_dataset(root: Path, seed: int, pairs=(40, 12, 12), regions_per_fr
         write_jsonl(root / "samples" / f"{split}.jsonl", records)
     files = {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
              for p in sorted(root.rglob("*")) if p.is_file()}
-    manifest = {"name": "tiny-alfred-fc", "version": "0", "format_version": 1, "created_by": "tests/test_data.py",
+    manifest = {"name": "tiny-alfred-fc", "version": "0", "format_version": 2, "created_by": "tests/test_data.py",
                 "recipe": {}, "seed": seed, "source": {"root": "synthetic", "fingerprint": str(seed)},
                 "detector": {"features_dtype": "float32"}, "counts": {s: len(r) for s, r in samples.items()},
                 "shortfalls": {}, "files": files}
