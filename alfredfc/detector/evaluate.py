@@ -80,7 +80,8 @@ def pair_recall(detector: RegionDetector, request: EvalRequest, scans) -> dict:
     """Per ALFRED split: pairs, and the share whose target / destination box a region finds at positive_iou."""
     from alfredfc.build.pipeline import extract_pair
 
-    frames_recipe = {"mask": {"fill": request.mask_fill}, "regions": {"source": "fasterrcnn_resnet50_fpn"}}
+    frames_recipe = {"mask": {"fill": request.mask_fill, "min_confidence": 0.0, "uncertain": "keep"},  # every pair
+                     "regions": {"source": "fasterrcnn_resnet50_fpn"}}
     counts: dict[str, dict[str, int]] = {}
     for scan in tqdm(scans, desc="pair recall", unit="pair", disable=not request.progress):
         pair = extract_pair(scan, frames_recipe, detector.class_names)
