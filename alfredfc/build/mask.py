@@ -46,7 +46,6 @@ Two ways to find them:
 from __future__ import annotations
 
 import json
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
