@@ -174,7 +174,7 @@ def check_masks(pairs: list[dict], mask_recipe: dict) -> list[str]:
         return [f"manifest.json: recipe mask.min_confidence {threshold!r} / mask.uncertain {policy!r} not usable"]
     for line, pair in enumerate(pairs, start=1):
         where = f"pairs.jsonl:{line}"
-        if not isinstance(pair, dict) or _schema(where, pair, PAIR_FIELDS):
+        if not isinstance(pair, dict) or check_schema(where, pair, PAIR_FIELDS):
             continue  # reported by check_pairs
         method, confidence, flagged = pair["mask_method"], pair["mask_confidence"], pair["mask_uncertain"]
         if method not in ("replay", "estimated"):
