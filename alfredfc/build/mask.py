@@ -46,6 +46,7 @@ Two ways to find them:
 from __future__ import annotations
 
 import json
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -177,12 +178,13 @@ def read_replay(episode_dir: Path) -> Replay | None:
     """The episode's replay outputs; None when it has neither; 'missing_replay' when it has only one of them,
     'bad_replay' when the augmented file has no usable ``images`` list or colour table."""
     masks, augmented = episode_dir / INSTANCE_MASKS_DIR, episode_dir / AUGMENTED_TRAJ
-    if not masks.exists() and not augmented.exists():
+    there = {path: os.path.lexists(path) for path in (masks, augmented)}  # a link or non-file: read, then refused
+    if not any(there.values()):
         return None
-    if not masks.is_dir() or not augmented.is_file():
-        missing = augmented if masks.is_dir() else masks
-        raise EpisodeError("missing_replay", f"{missing}: missing, though the other replay output "
-                                             f"({INSTANCE_MASKS_DIR}/ or {AUGMENTED_TRAJ}) is there")
+    for path, found in there.items():
+        if not found:
+            raise EpisodeError("missing_replay", f"{path}: missing, though the other replay output "
+                                                 f"({INSTANCE_MASKS_DIR}/ or {AUGMENTED_TRAJ}) is there")
     data = _read_augmented(augmented)
     images = data.get("images")
     if not isinstance(images, list) or not all(isinstance(i, dict) and isinstance(i.get("image_name"), str)

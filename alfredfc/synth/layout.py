@@ -120,7 +120,10 @@ def plan_episode(rng: np.random.Generator, scene_num: int) -> EpisodePlan:
     if look_rng.random() < TINY_FRACTION:
         placed = replace(placed, thing=replace(placed.thing, box=_tiny(look_rng, placed.thing.box)))
     if look_rng.random() < LARGE_HELD_FRACTION:
-        held_box = _large_held_box(look_rng, target.thing.box)
+        large = _large_held_box(look_rng, target.thing.box)
+        x1, y1, x2, y2 = put.main.thing.box
+        if large[1] >= y2 or large[2] <= x1 - VIEW_X or large[0] >= x2 - VIEW_X:  # below or beside the receptacle
+            held_box = large  # (else it would cut the receptacle out of the held view, where its mask is taken)
     return EpisodePlan(scene_num, room, target, placed, held_box, pick, put, sliced, facts, start, random_seed,
                        _look(look_rng))
 
