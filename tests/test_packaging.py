@@ -37,7 +37,7 @@ def test_every_package_folder_is_listed_for_the_wheel():
     on_disk = {".".join(p.parent.relative_to(REPO).parts) for p in (REPO / "alfredfc").rglob("__init__.py")}
     mapped = PYPROJECT["tool"]["setuptools"]["package-dir"]
     assert listed == on_disk | set(mapped)
-    assert mapped == {"alfredfc.recipes": "recipes", "alfredfc.manifests": "manifests"}
+    assert mapped == {"alfredfc.recipes": "recipes", "alfredfc.manifests": "manifests", "alfredfc.datasheet": "."}
 
 
 def test_the_lock_pins_every_declared_dependency():
@@ -66,10 +66,14 @@ def test_the_wheel_carries_the_recipes_and_the_manifest_and_finds_them(tmp_path)
         assert f"alfredfc/recipes/{recipe.name}" in names
     for manifest in MANIFESTS_DIR.glob("*.jsonl"):
         assert f"alfredfc/manifests/{manifest.name}" in names
-    assert {"alfredfc/model/bert-base-uncased-vocab.txt", "alfredfc/model/LICENSE-BERT-VOCAB.txt"} <= names
+    assert {"alfredfc/model/bert-base-uncased-vocab.txt", "alfredfc/model/LICENSE-BERT-VOCAB.txt",
+            "alfredfc/export/LICENSE-ALFRED", "alfredfc/datasheet/DATASHEET.md"} <= names
+    top_level = {name for name in names if name.startswith("alfredfc/datasheet/")}
+    assert top_level == {"alfredfc/datasheet/DATASHEET.md"}  # of the repository's top level, only the datasheet
     zipfile.ZipFile(wheel).extractall(tmp_path / "site")
     found = subprocess.run(
-        [sys.executable, "-c", "from alfredfc.paths import DEFAULT_RECIPE, MANIFESTS_DIR; "
-                               "print(DEFAULT_RECIPE.is_file(), MANIFESTS_DIR)"],
+        [sys.executable, "-c", "from alfredfc.paths import DATASHEET, DEFAULT_RECIPE, MANIFESTS_DIR; "
+                               "print(DEFAULT_RECIPE.is_file(), MANIFESTS_DIR, DATASHEET)"],
         cwd=tmp_path, env={"PYTHONPATH": str(tmp_path / "site")}, capture_output=True, text=True, check=True)
-    assert found.stdout.split() == ["True", str(tmp_path / "site" / "alfredfc" / "manifests")]
+    inside = tmp_path / "site" / "alfredfc"
+    assert found.stdout.split() == ["True", str(inside / "manifests"), str(inside / "datasheet" / "DATASHEET.md")]

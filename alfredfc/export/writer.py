@@ -60,7 +60,7 @@ def export_dataset(request: ExportRequest) -> ExportSummary:
             raise ExportError(f"{name} must be at least 1, got {value}")
     if not DATASHEET.is_file():
         raise ExportError(f"{DATASHEET}: missing; the dataset card is made of alfredfc's datasheet, which a checkout "
-                          "of alfredfc has beside the package")
+                          "has beside the package and a wheel inside it: reinstall alfredfc")
     if to.exists() and (not to.is_dir() or any(to.iterdir())):
         raise ExportError(f"{to}: exists and is not an empty folder; remove it or choose another --to")
     try:
