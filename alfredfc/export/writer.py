@@ -26,7 +26,8 @@ from alfredfc.export.layout import (CARD, DATA_DIR, EXPORT_FORMAT, EXPORT_FORMAT
 from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,
                                     region_column, to_arrow)
 from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, load_contents, load_region_array
-from alfredfc.inspect.validate import SAMPLE_FIELDS, check_files
+from alfredfc.inspect.resplit import refuse_if_corrupt
+from alfredfc.inspect.validate import SAMPLE_FIELDS
 from alfredfc.paths import ALFRED_LICENSE, DATASHEET
 
 
@@ -64,13 +65,10 @@ def export_dataset(request: ExportRequest) -> ExportSummary:
     if to.exists() and (not to.is_dir() or any(to.iterdir())):
         raise ExportError(f"{to}: exists and is not an empty folder; remove it or choose another --to")
     try:
+        refuse_if_corrupt(build, "export")
         manifest = read_manifest(build)
     except (FileNotFoundError, ValueError) as error:
         raise ExportError(str(error)) from None
-    problems = check_files(build, manifest)
-    if problems:
-        raise ExportError(f"{build}: the build does not match its manifest ({len(problems)} problem(s), e.g. "
-                          f"{problems[0]}); run `alfredfc validate {build}`")
     contents = load_contents(build)
     features = export_features(manifest["features_dtype"], request.context_regions)
     tmp = to.with_name(f"{to.name}.tmp-{os.getpid()}")
