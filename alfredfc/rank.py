@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from alfredfc.data import DatasetError, PAIR_KEYS, load_region_arrays, read_jsonl
+from alfredfc.dataset.loader import DatasetError, PAIR_KEYS, load_region_arrays, read_jsonl
 from alfredfc.model import ExtendedTDU, Regions
 from alfredfc.model.inputs import concat_regions, stack_rows
 from alfredfc.model.models import DESTINATION_MODE, TARGET_MODE

@@ -29,7 +29,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from alfredfc.data import collate, identity_file, open_split, split_instructions
+from alfredfc.dataset.loader import collate, identity_file, open_split, split_instructions
 from alfredfc.metrics import (CONFUSION_COLUMNS, SIGNIFICANCE_TEST, Prediction, confusion_counts, mean_confusion,
                               welch_p_value)
 from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters

@@ -20,7 +20,7 @@ CHILD = r"""
 import json, resource, sys, time
 from pathlib import Path
 import torch
-from alfredfc.build.pipeline import BuildRequest, build
+from alfredfc.stages.pipeline import BuildRequest, build
 from alfredfc.paths import DEFAULT_RECIPE
 from alfredfc.recipe import apply_overrides, load_recipe
 from alfredfc.synth import generate_root

@@ -43,7 +43,8 @@ from torch.nn import functional as F
 from torchvision.models.detection.transform import resize_boxes
 from torchvision.ops import box_iou
 
-from alfredfc.build.detect import DetectorConfig, FrameRegions, box_geometry, load_detector
+from alfredfc.boxes import box_geometry
+from alfredfc.detector.model import DetectorConfig, FrameRegions, load_detector
 
 
 def synthetic_frames(count: int, seed: int) -> list[np.ndarray]:

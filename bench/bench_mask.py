@@ -27,7 +27,7 @@ from alfredfc.alfred.pairs import placement_pairs
 from alfredfc.alfred.records import EpisodeError
 from alfredfc.alfred.trajectory import read_episode
 from alfredfc.alfred.walk import walk_episodes
-from alfredfc.build.mask import estimate_mask, load_mask_inputs, replay_mask
+from alfredfc.stages.mask import estimate_mask, load_mask_inputs, replay_mask
 from alfredfc.paths import DEFAULT_RECIPE
 from alfredfc.recipe import load_recipe
 from alfredfc.synth import generate_root

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from alfredfc.alfred.walk import walk_episodes
-from alfredfc.build.label import box_iou
-from alfredfc.build.write import read_jsonl, sha256_file
+from alfredfc.boxes import box_iou
+from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
 from conftest import build_args
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from alfredfc.data import DatasetError, FetchCarryDataset, collate, split_instructions
+from alfredfc.dataset.loader import DatasetError, FetchCarryDataset, collate, split_instructions
 from alfredfc.model import Text
 
 OBJECTS = ["apple", "mug", "book", "pencil", "soap", "kettle"]

@@ -12,8 +12,9 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from alfredfc.build.detect import DetectorConfig, FrameRegions, box_geometry, inference_backbone, load_detector
-from alfredfc.build.detector_weights import (
+from alfredfc.boxes import box_geometry
+from alfredfc.detector.model import DetectorConfig, FrameRegions, inference_backbone, load_detector
+from alfredfc.detector.weights import (
     DetectorWeightsError,
     coco_class_names,
     coco_hub_path,

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from alfredfc.build.detector_weights import save_class_names
+from alfredfc.detector.weights import save_class_names
 from alfredfc.cli import main
 from alfredfc.detector.dataset import DetectionDataError, detection_frames, frame_targets, usable_scans
 from alfredfc.detector.evaluate import coco_stats, found_at_iou

@@ -13,9 +13,9 @@ import torch
 
 from alfredfc.alfred.types import ALFRED_TYPES
 from alfredfc.alfred.frames import load_frame
-from alfredfc.build.detect import detector_model
-from alfredfc.build.detector_weights import BACKGROUND, load_class_names, save_class_names
-from alfredfc.build.label import box_iou
+from alfredfc.detector.model import detector_model
+from alfredfc.detector.weights import BACKGROUND, load_class_names, save_class_names
+from alfredfc.boxes import box_iou
 from alfredfc.cli import main
 from alfredfc.detector import train as train_module
 from alfredfc.detector.train import TrainRequest, class_names, train_detector

@@ -16,9 +16,9 @@ datasets = pytest.importorskip("datasets")
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from alfredfc.build.write import read_jsonl, read_manifest  # noqa: E402
+from alfredfc.dataset.io import read_jsonl, read_manifest  # noqa: E402
 from alfredfc.cli import main  # noqa: E402
-from alfredfc.data import DatasetError, FetchCarryDataset, collate, open_split  # noqa: E402
+from alfredfc.dataset.loader import DatasetError, FetchCarryDataset, collate, open_split  # noqa: E402
 from alfredfc.export.reader import ExportDataset  # noqa: E402
 from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,  # noqa: E402
                                     region_column)
@@ -213,7 +213,7 @@ def test_export_is_deterministic(built_dataset, exported, tmp_path):
 
 def test_a_float16_build_exports_float16_features(built_dataset, tmp_path):
     """The features keep the build's dtype: a copy of the build re-stored as float16 (its manifest updated)."""
-    from alfredfc.build.write import file_checksums, write_json_atomic, write_npy_atomic
+    from alfredfc.dataset.io import file_checksums, write_json_atomic, write_npy_atomic
 
     half = tmp_path / "half"
     shutil.copytree(built_dataset, half)

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from alfredfc.alfred.walk import walk_episodes
-from alfredfc.build.write import to_json
+from alfredfc.dataset.io import to_json
 
 VENDORED = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
 ORIGINALS = sorted(p for p in VENDORED.glob("*/*/*/traj_data.json"))

@@ -51,7 +51,7 @@ def _write_stage(path: Path) -> str:
 def _install_kill(stage: str, nth: int) -> None:
     """Patch the build so that the nth event of ``stage`` kills this process."""
     from alfredfc.alfred import walk
-    from alfredfc.build import pipeline, write
+    from alfredfc.stages import pipeline, write
 
     count = {"n": 0}
 
@@ -142,7 +142,7 @@ def test_killed_in_every_stage_resumes_to_the_same_bytes(synth_root, baseline, t
 
 def test_a_failed_write_is_a_clear_error_and_the_rerun_resumes(synth_root, baseline, tmp_path, monkeypatch,
                                                               capsys):
-    from alfredfc.build import pipeline
+    from alfredfc.stages import pipeline
 
     whole = pipeline.write_bytes_atomic
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from alfredfc.build.label import box_iou, region_labels
+from alfredfc.boxes import box_iou
+from alfredfc.stages.label import region_labels
 
 
 def test_box_iou_uses_exclusive_corners():

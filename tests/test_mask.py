@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from alfredfc.alfred.records import EpisodeError
-from alfredfc.build.mask import (
+from alfredfc.stages.mask import (
     MaskInputs,
     estimate_mask,
     fill_region,
@@ -203,7 +203,7 @@ def test_missing_instance_mask_names_the_file(tmp_path):
 def test_synthetic_root_replay_and_estimate(tmp_path):
     """Through the real reader on a synthetic root in the ALFRED layout, with replay masks."""
     from alfredfc.alfred.walk import walk_episodes
-    from alfredfc.build.mask import load_mask_inputs
+    from alfredfc.stages.mask import load_mask_inputs
     from alfredfc.synth import generate_root
 
     generate_root(tmp_path, 6, seed=0, replay_masks=True)
@@ -247,7 +247,7 @@ def _one_frame_per_action(episode_dir: Path, low_actions: int) -> None:
 
 def test_replay_frames_are_found_through_the_augmented_images_list(tmp_path):
     from alfredfc.alfred.walk import walk_episodes
-    from alfredfc.build.mask import load_mask_inputs, replay_mask
+    from alfredfc.stages.mask import load_mask_inputs, replay_mask
     from alfredfc.synth import generate_root
 
     generate_root(tmp_path, 3, seed=1, replay_masks=True)
@@ -272,7 +272,7 @@ def test_a_non_square_instance_mask_is_a_clean_reject_naming_the_file(tmp_path):
 
 
 def test_half_a_replay_is_missing_replay(tmp_path):
-    from alfredfc.build.mask import read_replay
+    from alfredfc.stages.mask import read_replay
 
     assert read_replay(tmp_path) is None
     (tmp_path / "instance_masks").mkdir()

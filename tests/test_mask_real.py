@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
-from alfredfc.build.write import read_jsonl
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.cli import main
 from alfredfc.paths import DEFAULT_RECIPE, RECIPES_DIR
 from alfredfc.recipe import load_recipe

@@ -13,7 +13,7 @@ import numpy as np
 
 import alfredfc
 from alfredfc.alfred.walk import walk_episodes
-from alfredfc.build.write import read_jsonl
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.cli import main
 from conftest import build_args
 

@@ -5,7 +5,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from alfredfc.build.samples import PairCandidates, SampleConfig, make_samples, sample_capacity
+from alfredfc.stages.samples import PairCandidates, SampleConfig, make_samples, sample_capacity
 
 OBJECT_TYPES = ("Apple", "Mug", "Book", "CellPhone", "Pencil", "Vase")
 RECEPTACLE_TYPES = ("CounterTop", "Desk", "Shelf", "SinkBasin", "Sofa")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from alfredfc.build.write import read_jsonl
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.inspect.contents import samples_frame
 
 

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from alfredfc.build.write import read_jsonl
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.cli import main
 from alfredfc.inspect.show import BLUE, GAP, ORANGE, RED
 

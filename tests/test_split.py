@@ -5,8 +5,8 @@ from collections import Counter
 import pytest
 from test_samples import make_pool
 
-from alfredfc.build.samples import SampleConfig, sample_capacity
-from alfredfc.build.split import SplitConfig, make_splits
+from alfredfc.stages.samples import SampleConfig, sample_capacity
+from alfredfc.stages.split import SplitConfig, make_splits
 
 SIZES = {"train": 400, "val": 60, "test": 70}
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.build.write import file_checksums, read_jsonl, write_json_atomic, write_jsonl_atomic, write_npy_atomic
+from alfredfc.dataset.io import file_checksums, read_jsonl, write_json_atomic, write_jsonl_atomic, write_npy_atomic
 from alfredfc.cli import main
 
 

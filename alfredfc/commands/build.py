@@ -81,8 +81,8 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
     """Build and print the summary; returns the BuildSummary (the demo reuses this)."""
     import torch
 
-    from alfredfc.build.pipeline import BuildError, BuildRequest, ShardSummary, build
-    from alfredfc.build.shard import build_distributed
+    from alfredfc.stages.pipeline import BuildError, BuildRequest, ShardSummary, build
+    from alfredfc.stages.shard import build_distributed
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -99,7 +99,7 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
 
 def requested_shard(args: argparse.Namespace):
     """The Shard of --num-shards/--shard-index (both or neither; not with --distributed), or None."""
-    from alfredfc.build.pipeline import BuildError, Shard
+    from alfredfc.stages.pipeline import BuildError, Shard
 
     count, index = getattr(args, "num_shards", None), getattr(args, "shard_index", None)
     if count is None and index is None:
@@ -134,7 +134,7 @@ def format_summary(summary) -> str:
     recall = ", ".join(f"{frame} {share:.1%}" for frame, share in summary.recall.items())
     lines.append(f"ground truth found at IoU >= positive threshold: {recall}")
     if summary.masks:
-        from alfredfc.build.mask import format_confidence_summary
+        from alfredfc.stages.mask import format_confidence_summary
 
         lines.append(format_confidence_summary(summary.masks, summary.rejects.get("mask_uncertain", 0)))
     if summary.rejects:
@@ -147,8 +147,8 @@ def format_summary(summary) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.build.detector_weights import DetectorWeightsError
-    from alfredfc.build.pipeline import BuildError
+    from alfredfc.detector.weights import DetectorWeightsError
+    from alfredfc.stages.pipeline import BuildError
     from alfredfc.recipe import RecipeError
 
     try:

@@ -33,8 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.build.detector_weights import DetectorWeightsError
-    from alfredfc.build.pipeline import BuildError
+    from alfredfc.detector.weights import DetectorWeightsError
+    from alfredfc.stages.pipeline import BuildError
     from alfredfc.detector.dataset import DetectionDataError
     from alfredfc.detector.train import DetectorTrainError
     from alfredfc.recipe import RecipeError

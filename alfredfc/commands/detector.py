@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from alfredfc.build.detector_weights import DetectorWeightsError
+    from alfredfc.detector.weights import DetectorWeightsError
     from alfredfc.detector.dataset import DetectionDataError
     from alfredfc.detector.train import DetectorTrainError, TrainRequest, train_detector
     from alfredfc.recipe import RecipeError, apply_overrides, load_recipe, parse_set_options
@@ -83,8 +83,8 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from alfredfc.build.detect import load_detector
-    from alfredfc.build.detector_weights import DetectorWeightsError
+    from alfredfc.detector.model import load_detector
+    from alfredfc.detector.weights import DetectorWeightsError
     from alfredfc.detector.dataset import DetectionDataError
     from alfredfc.detector.evaluate import EvalRequest, evaluate_detector, format_evaluation, trained_detector_config
 

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from alfredfc.data import is_export, open_split
+    from alfredfc.dataset.loader import is_export, open_split
     from alfredfc.inspect.contents import load_contents
     from alfredfc.inspect.errors import TINY_AREA, write_error_analysis
     from alfredfc.metrics import COUNTS

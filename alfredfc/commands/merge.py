@@ -16,8 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.build.pipeline import BuildError
-    from alfredfc.build.shard import merge_shards
+    from alfredfc.stages.pipeline import BuildError
+    from alfredfc.stages.shard import merge_shards
     from alfredfc.commands.build import format_summary
 
     try:

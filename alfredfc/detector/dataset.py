@@ -16,7 +16,7 @@ import numpy as np
 
 from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
-from alfredfc.build.oracle import AUGMENTED_TRAJ, INSTANCE_MASKS, replay_files, visible_objects
+from alfredfc.stages.oracle import AUGMENTED_TRAJ, INSTANCE_MASKS, replay_files, visible_objects
 
 
 class DetectionDataError(ValueError):

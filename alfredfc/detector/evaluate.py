@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from alfredfc.build.detect import DetectorConfig, RegionDetector
-from alfredfc.build.label import box_iou
+from alfredfc.detector.model import DetectorConfig, RegionDetector
+from alfredfc.boxes import box_iou
 from alfredfc.detector.dataset import DetectionFrame, FrameTargets, detection_frames, frame_targets, usable_scans
 from alfredfc.detector.train import RECIPE_FILE
 
@@ -78,7 +78,7 @@ def evaluate_detector(detector: RegionDetector, request: EvalRequest) -> Detecto
 
 def pair_recall(detector: RegionDetector, request: EvalRequest, scans) -> dict:
     """Per ALFRED split: pairs, and the share whose target / destination box a region finds at positive_iou."""
-    from alfredfc.build.pipeline import extract_pair
+    from alfredfc.stages.pipeline import extract_pair
 
     frames_recipe = {"mask": {"fill": request.mask_fill, "min_confidence": 0.0, "uncertain": "keep"},  # every pair
                      "regions": {"source": "fasterrcnn_resnet50_fpn"}}

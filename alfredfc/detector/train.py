@@ -24,9 +24,9 @@ import torch
 from tqdm import tqdm
 
 from alfredfc.alfred.types import ALFRED_TYPES
-from alfredfc.build.detect import detector_model
-from alfredfc.build.detector_weights import BACKGROUND, DetectorWeightsError, save_class_names
-from alfredfc.build.write import sha256_file, write_json_atomic
+from alfredfc.detector.model import detector_model
+from alfredfc.detector.weights import BACKGROUND, DetectorWeightsError, save_class_names
+from alfredfc.dataset.io import sha256_file, write_json_atomic
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 
 WEIGHTS_FILE = "detector.pth"

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from torch.utils.data import Dataset
 
-from alfredfc.data import SPLITS, DatasetError, FetchCarryItem, RegionArrays
+from alfredfc.dataset.loader import SPLITS, DatasetError, FetchCarryItem, RegionArrays
 from alfredfc.export.layout import read_export, require_hub
 from alfredfc.export.schema import CONTEXT_FIELDS, FRAMES, context_column, region_column, to_numpy
 from alfredfc.inspect.validate import SAMPLE_FIELDS

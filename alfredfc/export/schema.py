@@ -1,8 +1,8 @@
 """The export's row: one Parquet row per sample, its columns derived from the build's own declarations.
 
-Columns, in order: every field of a sample line (``alfredfc.build.samples.Sample``); for each of the two
+Columns, in order: every field of a sample line (``alfredfc.stages.samples.Sample``); for each of the two
 candidates, its row of every ``regions/`` array (``target_region_features``, ``target_region_boxes``, ...); for
-each frame, its K context regions as ``alfredfc.data.FetchCarryDataset`` gives them (the ``RegionArrays`` fields:
+each frame, its K context regions as ``alfredfc.dataset.loader.FetchCarryDataset`` gives them (the ``RegionArrays`` fields:
 ``target_context_features`` [K, D], ``target_context_geometry`` [K, 7], ``target_context_mask`` [K]); and the two
 images as ``datasets`` Image values with their bytes embedded. Features keep the build's dtype.
 """
@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from alfredfc.data import RegionArrays
+from alfredfc.dataset.loader import RegionArrays
 from alfredfc.inspect.contents import REGION_ARRAYS
 from alfredfc.inspect.validate import REGION_SHAPES, SAMPLE_FIELDS
 

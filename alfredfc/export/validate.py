@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from alfredfc.alfred.records import FRAME_SIZE
-from alfredfc.build.samples import SampleConfig
-from alfredfc.build.write import file_checksums
+from alfredfc.stages.samples import SampleConfig
+from alfredfc.dataset.io import file_checksums
 from alfredfc.export.layout import CARD, EXPORT_JSON, read_export, require_hub, split_pattern
 from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,
                                     region_column, to_numpy)

@@ -18,8 +18,8 @@ import numpy as np
 from tqdm import tqdm
 
 import alfredfc
-from alfredfc.build.write import file_checksums, read_manifest, sha256_file, write_bytes_atomic, write_json_atomic
-from alfredfc.data import frame_context
+from alfredfc.dataset.io import file_checksums, read_manifest, sha256_file, write_bytes_atomic, write_json_atomic
+from alfredfc.dataset.loader import frame_context
 from alfredfc.export.card import render_card
 from alfredfc.export.layout import (CARD, DATA_DIR, EXPORT_FORMAT, EXPORT_FORMAT_VERSION, EXPORT_JSON, LICENSE,
                                     shard_name)

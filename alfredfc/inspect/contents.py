@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.build.write import read_jsonl, read_manifest
+from alfredfc.dataset.io import read_jsonl, read_manifest
 
 SPLITS = ("train", "val", "test")
 REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")

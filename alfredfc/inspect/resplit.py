@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.build.pipeline import sample_rejects, pair_candidates, write_samples
-from alfredfc.build.samples import SampleConfig
-from alfredfc.build.split import SplitConfig, SplitResult, make_splits
-from alfredfc.build.write import (
+from alfredfc.stages.pipeline import sample_rejects, pair_candidates, write_samples
+from alfredfc.stages.samples import SampleConfig
+from alfredfc.stages.split import SplitConfig, SplitResult, make_splits
+from alfredfc.dataset.io import (
     file_checksums, read_manifest, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
 from alfredfc.inspect.contents import SPLITS, load_contents, load_region_array, samples_path

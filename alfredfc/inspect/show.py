@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from alfredfc.build.write import write_bytes_atomic
+from alfredfc.dataset.io import write_bytes_atomic
 from alfredfc.inspect.contents import Contents, load_region_array
 
 RED, ORANGE, BLUE = (0, 0, 255), (0, 165, 255), (255, 0, 0)  # OpenCV is BGR

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.build.mask import confidence_summary, format_confidence_summary
+from alfredfc.stages.mask import confidence_summary, format_confidence_summary
 from alfredfc.inspect.contents import SPLITS, Contents, load_region_array
 from alfredfc.inspect.text import TextStats, text_stats
 

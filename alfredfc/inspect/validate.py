@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from alfredfc.alfred.records import FRAME_SIZE
-from alfredfc.build.label import box_iou, region_labels
-from alfredfc.build.pipeline import UNCERTAIN_POLICIES
-from alfredfc.build.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id, sample_labels
-from alfredfc.build.write import file_checksums, read_jsonl, read_manifest
+from alfredfc.boxes import box_iou
+from alfredfc.stages.label import region_labels
+from alfredfc.stages.pipeline import UNCERTAIN_POLICIES
+from alfredfc.stages.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id, sample_labels
+from alfredfc.dataset.io import file_checksums, read_jsonl, read_manifest
 from alfredfc.environment import version_differences
 from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, region_path, samples_path
 
@@ -283,7 +284,7 @@ def check_sample_row(where: str, split: str, row: dict, config: SampleConfig | N
 
 def _check_labels(where: str, row: dict, labels: dict[str, int], config: SampleConfig, pair: dict | None,
                   source: dict | None) -> list[str]:
-    """What each negative_kind means (see alfredfc.build.samples) against the labels the IoUs give and, when the
+    """What each negative_kind means (see alfredfc.stages.samples) against the labels the IoUs give and, when the
     image pair and the instruction's ``source`` pair are given, against their types (``sample_labels``)."""
     kind, own_instruction = row["negative_kind"], row["instruction_episode"] == row["episode"]
     region_pair = (labels["target"], labels["destination"])
@@ -371,7 +372,7 @@ def _check_counts(manifest: dict, samples: dict[str, list[dict]]) -> list[str]:
 
 def check_coverage(out: Path, manifest: dict, pairs: list[dict]) -> list[str]:
     """Every episode the build's scan found is in exactly one of pairs.jsonl and the scan/extract/mask rejects."""
-    from alfredfc.build.pipeline import coverage_problems
+    from alfredfc.stages.pipeline import coverage_problems
 
     episodes = (manifest.get("source") or {}).get("episodes")
     try:

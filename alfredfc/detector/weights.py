@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from torchvision.models.detection import FasterRCNN_ResNet50_FPN_Weights
 
-from alfredfc.build.write import sha256_file
+from alfredfc.dataset.io import sha256_file
 
 BACKGROUND = "__background__"
 CLASS_SCORE_KEY = "roi_heads.box_predictor.cls_score.weight"  # [num_classes, 1024] in every FasterRCNN state dict

@@ -1,6 +1,6 @@
-"""Label detected regions against a frame's ground-truth box.
+"""Box geometry, the one place for it: IoU and the paper's 7-d position encoding.
 
-IoU convention: boxes are ``(x1, y1, x2, y2)`` with ``x2``/``y2`` exclusive (see ``alfredfc.alfred.records``), so
+Convention: boxes are ``(x1, y1, x2, y2)`` with ``x2``/``y2`` exclusive (see ``alfredfc.alfred.records``), so
 area = ``(x2 - x1) * (y2 - y1)`` and the intersection of two boxes is
 ``max(0, min(x2) - max(x1)) * max(0, min(y2) - max(y1))``; no +1 anywhere. A box of zero area has IoU 0 with
 everything, itself included.
@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-POSITIVE = 1
-NEGATIVE = 0
-UNUSED = -1  # IoU strictly between the thresholds: neither a clear hit nor a clear miss, never sampled
+GEOMETRY_DIM = 7
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -30,15 +28,14 @@ def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return iou
 
 
-def region_labels(ious: np.ndarray, positive: float = 0.7, negative: float = 0.3) -> np.ndarray:
-    """1 where IoU >= ``positive``, 0 where IoU <= ``negative``, -1 (unused) in between; int8 like ``ious``."""
-    if not negative < positive:
-        raise ValueError(f"negative threshold {negative} must be below positive threshold {positive}")
-    ious = np.asarray(ious, dtype=np.float64)
-    labels = np.full(ious.shape, UNUSED, dtype=np.int8)
-    labels[ious >= positive] = POSITIVE
-    labels[ious <= negative] = NEGATIVE
-    return labels
+def box_geometry(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The paper's 7-d position encoding [x1/W, y1/H, x2/W, y2/H, w/W, h/H, wh/(WH)] per box."""
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    x1, y1, x2, y2 = boxes.T
+    w, h = x2 - x1, y2 - y1
+    geometry = np.stack([x1 / width, y1 / height, x2 / width, y2 / height, w / width, h / height,
+                         w * h / (width * height)], axis=1)
+    return geometry.astype(np.float32)
 
 
 def _as_boxes(boxes: np.ndarray, name: str) -> np.ndarray:

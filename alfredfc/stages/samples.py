@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from alfredfc.build.label import POSITIVE, region_labels
+from alfredfc.stages.label import POSITIVE, region_labels
 from alfredfc.recipe import section_values
 
 NEGATIVE_KINDS = ("region", "instruction", "both")

@@ -18,11 +18,11 @@ from collections.abc import Sequence
 from datetime import timedelta
 from pathlib import Path
 
-from alfredfc.build.pipeline import (
+from alfredfc.stages.pipeline import (
     SHARD_MARKER, WORK, BuildError, BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key,
     chunk_files, finish_build, finished_build_matches, output_lock, prepare_out, summary_from_manifest, write_failures_as_build_errors,
 )
-from alfredfc.build.write import sha256_file, write_json_atomic
+from alfredfc.dataset.io import sha256_file, write_json_atomic
 from alfredfc.torchrun import torchrun_ranks
 
 MARKER_KEYS = ("build_key", "shard", "chunks", "source", "scan_rejects", "files")

@@ -40,10 +40,10 @@ from torchvision.models.detection.faster_rcnn import FasterRCNN
 from torchvision.models.detection.transform import resize_boxes
 from torchvision.ops.misc import FrozenBatchNorm2d
 
-from alfredfc.build.detector_weights import DetectorWeights, DetectorWeightsError, resolve_weights
+from alfredfc.boxes import box_geometry
+from alfredfc.detector.weights import DetectorWeights, DetectorWeightsError, resolve_weights
 
 FEATURE_DIM = 1024  # TwoMLPHead.fc6 output
-GEOMETRY_DIM = 7
 # "resnet50" is torchvision's fasterrcnn_resnet50_fpn (v1); the smaller ones are the same FasterRCNN (FPN, RPN,
 # TwoMLPHead with its 1024-d fc6) on a smaller ResNet, for detectors trained in minutes on a CPU (the demo).
 BACKBONES = ("resnet50", "resnet34", "resnet18")
@@ -115,16 +115,6 @@ class FrameRegions:
     classes: np.ndarray  # int64 [n]
     features: np.ndarray  # float32 [n, 1024], ReLU(fc6)
     geometry: np.ndarray  # float32 [n, 7], see box_geometry
-
-
-def box_geometry(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
-    """The paper's 7-d position encoding [x1/W, y1/H, x2/W, y2/H, w/W, h/H, wh/(WH)] per box."""
-    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    x1, y1, x2, y2 = boxes.T
-    w, h = x2 - x1, y2 - y1
-    geometry = np.stack([x1 / width, y1 / height, x2 / width, y2 / height, w / width, h / height,
-                         w * h / (width * height)], axis=1)
-    return geometry.astype(np.float32)
 
 
 class RegionDetector:
@@ -394,6 +384,6 @@ def _frame_regions(frame, boxes, scores, classes, features) -> FrameRegions:
 
 
 __all__ = [
-    "BACKBONES", "DetectorConfig", "DetectorWeightsError", "FrameRegions", "RegionDetector", "box_geometry",
+    "BACKBONES", "DetectorConfig", "DetectorWeightsError", "FrameRegions", "RegionDetector",
     "detector_model", "load_detector",
 ]

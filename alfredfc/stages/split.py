@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from alfredfc.build.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
+from alfredfc.stages.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
 from alfredfc.recipe import section_values
 
 SPLITS = ("train", "val", "test")

@@ -15,7 +15,7 @@ output.
 
 Scale-out: a request with a ``Shard`` runs only its chunks (chunk i belongs to shard i % count; chunk boundaries are
 global, so its chunk files are the one-process build's) and writes ``.work/shard.json`` instead of the final files;
-``alfredfc.build.shard.merge_shards`` gathers the shards' chunks and runs the same ``finish_build``.
+``alfredfc.stages.shard.merge_shards`` gathers the shards' chunks and runs the same ``finish_build``.
 """
 
 from __future__ import annotations
@@ -44,12 +44,12 @@ import alfredfc
 from alfredfc.alfred.frames import frame_path
 from alfredfc.alfred.records import EpisodeError, PickPlacePair
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
-from alfredfc.build import oracle
-from alfredfc.build.label import box_iou
-from alfredfc.build.mask import confidence_summary, load_mask_inputs, mask_placed_object
-from alfredfc.build.samples import PairCandidates, SampleConfig
-from alfredfc.build.split import SplitConfig, make_splits
-from alfredfc.build.write import (
+from alfredfc.stages import oracle
+from alfredfc.boxes import box_iou
+from alfredfc.stages.mask import confidence_summary, load_mask_inputs, mask_placed_object
+from alfredfc.stages.samples import PairCandidates, SampleConfig
+from alfredfc.stages.split import SplitConfig, make_splits
+from alfredfc.dataset.io import (
     file_checksums, read_jsonl, read_manifest, to_json, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
 from alfredfc.environment import build_environment
@@ -361,7 +361,7 @@ def chunk_files(work: Path, chunks: Sequence[int]) -> list[str]:
 # ---------------------------------------------------------------- extract, detect, label (per chunk)
 
 def _load_detector(recipe: dict):
-    from alfredfc.build.detect import DetectorConfig, load_detector
+    from alfredfc.detector.model import DetectorConfig, load_detector
 
     return load_detector(DetectorConfig.from_recipe(recipe["detector"]))
 

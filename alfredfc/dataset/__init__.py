@@ -1,0 +1,1 @@
+"""The ALFRED-fc output format: its schema, its files and the readers and writers of both."""
