@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from alfredfc.alfred.walk import ALL_SPLITS, EpisodeScan, walk_episodes
-from alfredfc.stages.pipeline import WORK, output_lock
+from alfredfc.stages.outdir import WORK, output_lock
 from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
 from conftest import SYNTH_SEED, build_args
@@ -346,7 +346,7 @@ def test_one_writer_per_output_folder_and_a_killed_one_holds_no_lock(synth_root,
     assert "another alfredfc build or merge is writing into it" in capsys.readouterr().err
     assert list(out.iterdir()) == []  # the refused build wrote nothing
     holder = subprocess.run([sys.executable, "-c", "import os, signal, sys; from pathlib import Path; "
-                             "from alfredfc.stages.pipeline import output_lock\n"
+                             "from alfredfc.stages.outdir import output_lock\n"
                              "with output_lock(Path(sys.argv[1])): os.kill(os.getpid(), signal.SIGKILL)", str(out)],
                             env=_environment())
     assert holder.returncode == -signal.SIGKILL

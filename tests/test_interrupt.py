@@ -51,7 +51,8 @@ def _write_stage(path: Path) -> str:
 def _install_kill(stage: str, nth: int) -> None:
     """Patch the build so that the nth event of ``stage`` kills this process."""
     from alfredfc.alfred import walk
-    from alfredfc.stages import pipeline, write
+    from alfredfc.dataset import io
+    from alfredfc.stages import assemble, chunks, extract, pipeline
 
     count = {"n": 0}
 
@@ -63,10 +64,10 @@ def _install_kill(stage: str, nth: int) -> None:
         scan = walk._scan
         walk._scan = lambda *a: _die() if due() else scan(*a)
     elif stage == "extract":
-        extract = pipeline.extract_pair
-        pipeline.extract_pair = lambda *a: _die() if due() else extract(*a)
+        extract_pair = extract.extract_pair
+        extract.extract_pair = lambda *a: _die() if due() else extract_pair(*a)
     elif stage == "detect":
-        load = pipeline._load_detector
+        load = pipeline.load_detector
 
         def load_and_arm(recipe):
             detector = load(recipe)
@@ -77,7 +78,7 @@ def _install_kill(stage: str, nth: int) -> None:
                 return forward(*a, **k)
             detector.regions_for_boxes = timed
             return detector
-        pipeline._load_detector = load_and_arm
+        pipeline.load_detector = load_and_arm
     elif stage == "cleanup":
         rmtree = pipeline.shutil.rmtree
 
@@ -88,7 +89,7 @@ def _install_kill(stage: str, nth: int) -> None:
             return rmtree(path, *a, **k)
         pipeline.shutil.rmtree = torn_rmtree
     else:
-        whole = write.write_bytes_atomic
+        whole = io.write_bytes_atomic
 
         def torn(path, data):
             if _write_stage(Path(path)) == stage and due():
@@ -96,7 +97,7 @@ def _install_kill(stage: str, nth: int) -> None:
                 path.with_name(f"{path.name}.tmp-{os.getpid()}").write_bytes(data[: len(data) // 2])
                 _die()
             whole(path, data)
-        write.write_bytes_atomic = pipeline.write_bytes_atomic = torn
+        io.write_bytes_atomic = chunks.write_bytes_atomic = assemble.write_bytes_atomic = torn
 
 
 def tree(root: Path) -> dict[str, bytes]:
@@ -142,9 +143,9 @@ def test_killed_in_every_stage_resumes_to_the_same_bytes(synth_root, baseline, t
 
 def test_a_failed_write_is_a_clear_error_and_the_rerun_resumes(synth_root, baseline, tmp_path, monkeypatch,
                                                               capsys):
-    from alfredfc.stages import pipeline
+    from alfredfc.stages import assemble
 
-    whole = pipeline.write_bytes_atomic
+    whole = assemble.write_bytes_atomic
 
     def full_disk(path, data):
         if _write_stage(Path(path)) == "assemble":
@@ -152,12 +153,12 @@ def test_a_failed_write_is_a_clear_error_and_the_rerun_resumes(synth_root, basel
         whole(path, data)
 
     out = tmp_path / "out"
-    monkeypatch.setattr(pipeline, "write_bytes_atomic", full_disk)
+    monkeypatch.setattr(assemble, "write_bytes_atomic", full_disk)
     assert main(build_args(synth_root, out, *LIMIT)) == 1
     error = capsys.readouterr().err
     assert str(out / "images" / "000000-target.jpg") in error and "No space left on device" in error
     assert "rerun the same command to resume" in error
-    monkeypatch.setattr(pipeline, "write_bytes_atomic", whole)
+    monkeypatch.setattr(assemble, "write_bytes_atomic", whole)
     assert main(build_args(synth_root, out, *LIMIT)) == 0
     assert "resumed: 1 chunk(s)" in capsys.readouterr().out
     assert tree(out) == baseline

@@ -81,7 +81,8 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
     """Build and print the summary; returns the BuildSummary (the demo reuses this)."""
     import torch
 
-    from alfredfc.stages.pipeline import BuildError, BuildRequest, ShardSummary, build
+    from alfredfc.stages.outdir import BuildError
+    from alfredfc.stages.pipeline import BuildRequest, ShardSummary, build
     from alfredfc.stages.shard import build_distributed
 
     if args.threads:
@@ -99,7 +100,8 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
 
 def requested_shard(args: argparse.Namespace):
     """The Shard of --num-shards/--shard-index (both or neither; not with --distributed), or None."""
-    from alfredfc.stages.pipeline import BuildError, Shard
+    from alfredfc.stages.outdir import BuildError
+    from alfredfc.stages.pipeline import Shard
 
     count, index = getattr(args, "num_shards", None), getattr(args, "shard_index", None)
     if count is None and index is None:
@@ -148,7 +150,7 @@ def format_summary(summary) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from alfredfc.detector.weights import DetectorWeightsError
-    from alfredfc.stages.pipeline import BuildError
+    from alfredfc.stages.outdir import BuildError
     from alfredfc.recipe import RecipeError
 
     try:

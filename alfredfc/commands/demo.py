@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from alfredfc.detector.weights import DetectorWeightsError
-    from alfredfc.stages.pipeline import BuildError
+    from alfredfc.stages.outdir import BuildError
     from alfredfc.detector.dataset import DetectionDataError
     from alfredfc.detector.train import DetectorTrainError
     from alfredfc.recipe import RecipeError

@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.stages.pipeline import BuildError
+    from alfredfc.stages.outdir import BuildError
     from alfredfc.stages.shard import merge_shards
     from alfredfc.commands.build import format_summary
 

@@ -78,7 +78,7 @@ def evaluate_detector(detector: RegionDetector, request: EvalRequest) -> Detecto
 
 def pair_recall(detector: RegionDetector, request: EvalRequest, scans) -> dict:
     """Per ALFRED split: pairs, and the share whose target / destination box a region finds at positive_iou."""
-    from alfredfc.stages.pipeline import extract_pair
+    from alfredfc.stages.extract import extract_pair
 
     frames_recipe = {"mask": {"fill": request.mask_fill, "min_confidence": 0.0, "uncertain": "keep"},  # every pair
                      "regions": {"source": "fasterrcnn_resnet50_fpn"}}

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.stages.pipeline import sample_rejects, pair_candidates, write_samples
+from alfredfc.stages.assemble import pair_candidates, write_samples
+from alfredfc.stages.rejects import sample_rejects
 from alfredfc.stages.samples import SampleConfig
 from alfredfc.stages.split import SplitConfig, SplitResult, make_splits
 from alfredfc.dataset.io import (

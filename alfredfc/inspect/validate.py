@@ -18,7 +18,7 @@ import numpy as np
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.boxes import box_iou
 from alfredfc.stages.label import region_labels
-from alfredfc.stages.pipeline import UNCERTAIN_POLICIES
+from alfredfc.stages.extract import UNCERTAIN_POLICIES
 from alfredfc.stages.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id, sample_labels
 from alfredfc.dataset.io import file_checksums, read_jsonl, read_manifest
 from alfredfc.environment import version_differences
@@ -372,7 +372,7 @@ def _check_counts(manifest: dict, samples: dict[str, list[dict]]) -> list[str]:
 
 def check_coverage(out: Path, manifest: dict, pairs: list[dict]) -> list[str]:
     """Every episode the build's scan found is in exactly one of pairs.jsonl and the scan/extract/mask rejects."""
-    from alfredfc.stages.pipeline import coverage_problems
+    from alfredfc.stages.rejects import coverage_problems
 
     episodes = (manifest.get("source") or {}).get("episodes")
     try:

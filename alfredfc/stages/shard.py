@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import shutil
 import time
 from collections.abc import Sequence
 from datetime import timedelta
 from pathlib import Path
 
+from alfredfc.stages.chunks import SHARD_MARKER, ChunkStore
+from alfredfc.stages.outdir import WORK, BuildError, claimed, finished_build_matches, prepare_out
 from alfredfc.stages.pipeline import (
-    SHARD_MARKER, WORK, BuildError, BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key,
-    chunk_files, finish_build, finished_build_matches, output_lock, prepare_out, summary_from_manifest, write_failures_as_build_errors,
+    BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key, finish_build, summary_from_manifest,
 )
-from alfredfc.dataset.io import sha256_file, write_json_atomic
 from alfredfc.torchrun import torchrun_ranks
 
 MARKER_KEYS = ("build_key", "shard", "chunks", "source", "scan_rejects", "files")
@@ -43,23 +41,28 @@ def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, str
     key = _check_shards(shard_dirs, markers)
     request = BuildRequest(alfred_root=Path(key["alfred_root"]), out=out, recipe=key["recipe"], limit=key["limit"],
                            force=force, strict=strict, progress=progress, follow_symlinks=key["follow_symlinks"])
-    with write_failures_as_build_errors(out), output_lock(out):
+    with claimed(out):
         if finished_build_matches(out, key):
             return summary_from_manifest(out)
         prepare_out(out, key, force)
         started = time.perf_counter()
-        work = out / WORK
+        store = ChunkStore.of(out)
         by_index = sorted(zip(markers, shard_dirs), key=lambda m: m[0]["shard"][0])
         for marker, shard_dir in by_index:
-            _gather_chunks(shard_dir / WORK, work, range(marker["shard"][0], marker["chunks"], marker["shard"][1]))
-        write_json_atomic(work / "detector.json", _detector_description([d for _, d in by_index]))
+            store.gather(ChunkStore.of(shard_dir), _shard_chunks(marker))
+        store.write_detector(_detector_description([d for _, d in by_index]))
         seconds = {"gather": time.perf_counter() - started}
         first = by_index[0][0]
         return finish_build(request, key, first["chunks"], first["source"], first["scan_rejects"], seconds, 0)
 
 
+def _shard_chunks(marker: dict) -> range:
+    index, count = marker["shard"]
+    return range(index, marker["chunks"], count)
+
+
 def _read_marker(shard_dir: Path) -> dict:
-    path = shard_dir / WORK / SHARD_MARKER
+    path = ChunkStore.of(shard_dir).marker
     if not path.is_file():
         raise BuildError(f"{shard_dir}: not a finished shard build (no {WORK}/{SHARD_MARKER}); rerun its "
                          "`alfredfc build --num-shards N --shard-index I` command to finish it")
@@ -89,57 +92,22 @@ def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
         found = ", ".join(f"{m['shard'][0]} of {m['shard'][1]}" for m in markers)
         raise BuildError(f"shards {found}: need each of shards 0..{count - 1} of {count} exactly once")
     for shard_dir, marker in zip(shard_dirs, markers):
-        index, count = marker["shard"]
-        work = shard_dir / WORK
-        for chunk in range(index, marker["chunks"], count):
-            for suffix in (".json", ".npz"):
-                if not (work / "chunks" / f"{chunk:06d}{suffix}").is_file():
-                    raise BuildError(f"{shard_dir}: chunk {chunk:06d}{suffix} of shard {index} is missing; rerun "
-                                     "that shard's build command")
-        _check_chunk_files(work, marker, chunk_files(work, range(index, marker["chunks"], count)))
+        store = ChunkStore.of(shard_dir)
+        missing = store.missing(_shard_chunks(marker))
+        if missing:
+            raise BuildError(f"{shard_dir}: chunk {missing[0]} of shard {marker['shard'][0]} is missing; rerun "
+                             "that shard's build command")
+        if not isinstance(marker.get("files"), dict):
+            raise BuildError(f"{store.marker}: lists no chunk checksums (made by an older alfredfc); delete it "
+                             "and rerun that shard's build command")
+        store.check_signatures(marker["files"], _shard_chunks(marker))
     return key
-
-
-def _check_chunk_files(work: Path, marker: dict, names: list[str]) -> None:
-    """The shard's chunk files are those its marker signed, byte for byte: nothing is merged from a changed or
-    truncated chunk."""
-    signed = marker.get("files")
-    if not isinstance(signed, dict):
-        raise BuildError(f"{work / SHARD_MARKER}: lists no chunk checksums (made by an older alfredfc); delete it "
-                         "and rerun that shard's build command")
-    for name in sorted(set(names) | set(signed)):
-        redo = f"delete {work / 'chunks' / Path(name).name[:6]}.json and rerun that shard's build command"
-        if name not in signed or not (work / name).is_file():
-            where = "not listed in" if name not in signed else "missing, but listed in"
-            raise BuildError(f"{work / name}: {where} {SHARD_MARKER}; {redo}")
-        if sha256_file(work / name) != signed[name]:
-            raise BuildError(f"{work / name}: sha256 differs from {SHARD_MARKER} (changed or truncated); {redo}")
-
-
-def _gather_chunks(source: Path, work: Path, chunks: range) -> None:
-    """Hard links (copies across filesystems) of the chunk files and their destination images."""
-    for chunk in chunks:
-        names = [f"chunks/{chunk:06d}.npz", f"chunks/{chunk:06d}.json"]
-        names += [p.relative_to(source).as_posix() for p in sorted((source / "images").glob(f"{chunk:06d}-*"))]
-        for name in names:
-            _link_atomic(source / name, work / name)
-
-
-def _link_atomic(source: Path, target: Path) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    temporary = target.with_name(f"{target.name}.tmp-{os.getpid()}")
-    temporary.unlink(missing_ok=True)
-    try:
-        os.link(source, temporary)
-    except OSError:
-        shutil.copyfile(source, temporary)
-    temporary.replace(target)
 
 
 def _detector_description(shard_dirs: Sequence[Path]) -> dict:
     """Shard 0's detector.json (``shard_dirs`` in shard order); the others must match it but for run-only entries
     (thread counts)."""
-    descriptions = [json.loads((d / WORK / "detector.json").read_text(encoding="utf-8")) for d in shard_dirs]
+    descriptions = [ChunkStore.of(d).detector() for d in shard_dirs]
     comparable = [{k: v for k, v in d.items() if k not in RUN_ONLY_DETECTOR_KEYS} for d in descriptions]
     for shard_dir, description in zip(shard_dirs, comparable):
         if description != comparable[0]:
@@ -172,7 +140,7 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
         if finished_build_matches(out, build_key(request)):
             return summary_from_manifest(out)
         if rank == 0:
-            with write_failures_as_build_errors(out), output_lock(out):
+            with claimed(out):
                 prepare_out(out, build_key(request), request.force)
         dist.barrier()
         shard_dirs = [out / WORK / "shards" / f"{r:05d}-of-{world:05d}" for r in range(world)]

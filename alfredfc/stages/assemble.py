@@ -1,0 +1,185 @@
+"""The final files of a build from its finished chunks: ``pairs.jsonl``, ``images/`` and ``regions/*.npy``
+(streamed one chunk at a time into memory-mapped arrays), the splits' ``samples/``, and ``manifest.json``."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+import alfredfc
+from alfredfc.alfred.walk import EpisodeScan
+from alfredfc.dataset.io import file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic
+from alfredfc.environment import build_environment
+from alfredfc.stages.chunks import ChunkStore
+from alfredfc.stages.regions import REGION_ARRAYS
+from alfredfc.stages.samples import PairCandidates, SampleConfig
+from alfredfc.stages.split import SplitConfig, make_splits
+
+FORMAT_VERSION = 2  # 2: pairs.jsonl has mask_confidence and mask_uncertain
+
+
+def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
+             progress: bool) -> tuple[list[dict], list[dict]]:
+    """pairs.jsonl, images/ and regions/*.npy from the chunks, streaming one chunk at a time; the pairs.jsonl lines
+    and the chunks' reject lines."""
+    pairs, rejects = [], []
+    for index, entries in store.entries(n_chunks):
+        for entry in entries:
+            if "reject" in entry:
+                rejects.append(entry["reject"])
+            else:
+                pairs.append({**entry, "chunk": index})
+    total = sum(p["n_target_regions"] + p["n_destination_regions"] for p in pairs)
+    features_dtype = np.dtype(recipe["output"]["features_dtype"])
+    layout = {"features": (features_dtype, (total, 1024)), "boxes": (np.float32, (total, 4)),
+              "geometry": (np.float32, (total, 7)), "scores": (np.float32, (total,)),
+              "classes": (np.int64, (total,)), "pair_index": (np.int32, (total,)),
+              "frame": (np.uint8, (total,)), "iou": (np.float32, (total,))}
+    regions_dir = out / "regions"
+    regions_dir.mkdir(parents=True, exist_ok=True)
+    maps = {name: _open_region_array(regions_dir / f"{name}.npy.tmp", dtype, shape)
+            for name, (dtype, shape) in layout.items()}
+
+    row = 0
+    by_chunk: dict[int, list[tuple[int, dict]]] = {}
+    for pair_index, pair in enumerate(pairs):
+        by_chunk.setdefault(pair["chunk"], []).append((pair_index, pair))
+    lines = []
+    for index in tqdm(sorted(by_chunk), desc="assemble", unit="chunk", disable=not progress):
+        arrays = store.arrays(index)
+        for pair_index, pair in by_chunk[index]:
+            selected = arrays["slot"] == pair["slot"]
+            n = int(selected.sum())
+            for name in REGION_ARRAYS:
+                if name == "pair_index":
+                    maps[name][row:row + n] = pair_index
+                else:
+                    maps[name][row:row + n] = arrays[name][selected].astype(layout[name][0], copy=False)
+            n_target = pair["n_target_regions"]
+            images = _write_pair_images(out, store, index, pair, pair_index)
+            lines.append(_pair_line(pair, pair_index, row, n_target, n, images))
+            row += n
+    for name, array in maps.items():
+        array.flush()
+        del array
+    maps.clear()
+    for name in layout:
+        (regions_dir / f"{name}.npy.tmp").replace(regions_dir / f"{name}.npy")
+    write_jsonl_atomic(out / "pairs.jsonl", lines)
+    return lines, rejects
+
+
+def _open_region_array(path: Path, dtype, shape: tuple) -> np.memmap:
+    """A writable .npy memmap whose blocks are allocated up front: a full disk is then an OSError here, not a
+    SIGBUS later when a page of the map is written."""
+    array = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+    with open(path, "r+b") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, os.fstat(f.fileno()).st_size)
+        except OSError as error:
+            raise OSError(error.errno, error.strerror, str(path)) from error
+    return array
+
+
+def _write_pair_images(out: Path, store: ChunkStore, chunk: int, pair: dict, pair_index: int) -> dict:
+    source = Path(pair["target_source"])
+    target_name = f"images/{pair_index:06d}-target{source.suffix.lower()}"
+    destination_name = f"images/{pair_index:06d}-destination.png"
+    write_bytes_atomic(out / target_name, source.read_bytes())
+    write_bytes_atomic(out / destination_name, store.destination(chunk, pair["slot"]))
+    return {"target": target_name, "destination": destination_name}
+
+
+def _pair_line(pair: dict, pair_index: int, row: int, n_target: int, n: int, images: dict) -> dict:
+    keep = ("episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
+            "destination_image", "target_box", "destination_box", "mask_method", "mask_confidence", "mask_uncertain",
+            "instructions")
+    line = {name: pair[name] for name in keep}
+    line.update(pair_index=pair_index, target_regions=[row, row + n_target],
+                destination_regions=[row + n_target, row + n], images=images)
+    return line
+
+
+# ---------------------------------------------------------------- split, samples, recall, manifest
+
+def pair_candidates(pairs: Sequence[dict], iou: np.ndarray) -> list[PairCandidates]:
+    """The sampling view of pairs.jsonl lines and regions/iou.npy (also used by ``alfredfc split``)."""
+    candidates = []
+    for line in pairs:
+        t0, t1 = line["target_regions"]
+        d0, d1 = line["destination_regions"]
+        candidates.append(PairCandidates(
+            pair_index=line["pair_index"], episode=line["episode"], alfred_split=line["alfred_split"],
+            scene=line["scene"], object_type=line["object_type"], receptacle_type=line["receptacle_type"],
+            instructions=tuple((i["repeat_idx"], i["text"]) for i in line["instructions"]),
+            target_rows=np.arange(t0, t1), target_ious=np.asarray(iou[t0:t1], np.float64),
+            destination_rows=np.arange(d0, d1), destination_ious=np.asarray(iou[d0:d1], np.float64),
+        ))
+    return candidates
+
+
+def write_samples(out: Path, result) -> None:
+    for split, samples in result.samples.items():
+        write_jsonl_atomic(out / "samples" / f"{split}.jsonl", (vars(s) for s in samples))
+
+
+def split_and_sample(out: Path, pairs: list[dict], recipe: dict):
+    """The splits and their samples (``make_splits``) of the assembled pairs, written to samples/."""
+    iou = np.load(out / "regions" / "iou.npy", mmap_mode="r")
+    result = make_splits(pair_candidates(pairs, iou), SplitConfig.from_recipe(recipe["split"]),
+                         SampleConfig.from_recipe(recipe["samples"]), int(recipe["seed"]))
+    write_samples(out, result)
+    return result
+
+
+def recall(out: Path, pairs: list[dict], recipe: dict) -> dict:
+    """Share of pairs whose ground truth has a region at IoU >= positive_iou, per frame: it bounds the samples."""
+    iou = np.load(out / "regions" / "iou.npy", mmap_mode="r")
+    threshold = float(recipe["samples"]["positive_iou"])
+    hits = {"target": 0, "destination": 0}
+    for line in pairs:
+        for frame in hits:
+            start, stop = line[f"{frame}_regions"]
+            hits[frame] += bool(stop > start and iou[start:stop].max() >= threshold)
+    return {frame: (count / len(pairs) if pairs else 0.0) for frame, count in hits.items()}
+
+
+def source_fingerprint(scans: Sequence[EpisodeScan]) -> str:
+    """sha256 over the sorted (episode id, traj_data.json sha256) of every episode the build looked at."""
+    digest = hashlib.sha256()
+    for scan in sorted(scans, key=lambda s: s.episode_id):
+        digest.update(f"{scan.episode_id}\t{scan.traj_sha256 or '-'}\n".encode("utf-8"))
+    return digest.hexdigest()
+
+
+def write_manifest(out: Path, recipe: dict, limit: int | None, key: dict, source: dict, result, recall: dict,
+                   detector: dict) -> None:
+    """manifest.json, written last: its presence marks a finished build."""
+    relative = ["pairs.jsonl", "rejects.jsonl"]
+    relative += [f"samples/{split}.jsonl" for split in result.samples]
+    relative += [f"regions/{name}.npy" for name in REGION_ARRAYS]
+    relative += sorted(p.relative_to(out).as_posix() for p in (out / "images").iterdir())
+    manifest = {
+        "name": recipe["name"],
+        "version": recipe["version"],
+        "format_version": FORMAT_VERSION,
+        "created_by": f"alfredfc {alfredfc.__version__}",
+        "recipe": recipe,
+        "seed": recipe["seed"],
+        "limit": limit,
+        "source": source,
+        "detector": detector,
+        "features_dtype": recipe["output"]["features_dtype"],
+        "counts": result.counts,
+        "shortfalls": result.shortfalls,
+        "recall_at_positive_iou": recall,
+        "build_key": key,
+        "environment": build_environment(str(detector["device"])),
+        "files": file_checksums(out, relative),
+    }
+    write_json_atomic(out / "manifest.json", manifest)
