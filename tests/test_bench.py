@@ -9,6 +9,8 @@ import pytest
 
 from alfredfc.paths import RECIPES_DIR
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 BENCH = RECIPES_DIR.parent / "bench"
 
 

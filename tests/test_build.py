@@ -112,6 +112,7 @@ def test_the_placed_object_is_masked_out(built_dataset):
     assert image.shape == (300, 300, 3) and (image == 0).all(axis=2).sum() > 20  # zero fill where the object was
 
 
+@pytest.mark.slow
 def test_two_builds_are_byte_identical_and_a_rerun_is_a_no_op(built_dataset, synth_root, tmp_path):
     out = tmp_path / "again"
     assert main(build_args(synth_root, out)) == 0
@@ -121,12 +122,14 @@ def test_two_builds_are_byte_identical_and_a_rerun_is_a_no_op(built_dataset, syn
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
 
 
+@pytest.mark.slow
 def test_another_seed_gives_other_splits(built_dataset, synth_root, tmp_path):
     out = tmp_path / "seed1"
     assert main(build_args(synth_root, out, "--seed", "1")) == 0
     assert read_jsonl(out / "samples" / "train.jsonl") != read_jsonl(built_dataset / "samples" / "train.jsonl")
 
 
+@pytest.mark.slow
 def test_a_killed_build_resumes_to_the_same_bytes(built_dataset, synth_root, tmp_path):
     out = tmp_path / "killed"
     process = subprocess.Popen([sys.executable, "-c", "import sys; from alfredfc.cli import main; sys.exit(main())",
@@ -145,6 +148,7 @@ def test_a_killed_build_resumes_to_the_same_bytes(built_dataset, synth_root, tmp
     assert tree_digest(out) == tree_digest(built_dataset)
 
 
+@pytest.mark.slow
 def test_refuses_a_foreign_folder_unless_forced(synth_root, tmp_path):
     out = tmp_path / "mine"
     out.mkdir()
@@ -163,6 +167,7 @@ def test_missing_detector_weights_is_a_clear_error(synth_root, tmp_path, capsys,
     assert "fasterrcnn_resnet50_fpn_coco" in error and "--detector-weights" in error
 
 
+@pytest.mark.slow
 def test_amp_build_on_cpu_records_bfloat16_and_keeps_float32_features(synth_root, tmp_path):
     """`--set detector.amp=true` on the CPU: the manifest says bfloat16, features stay float32 and near a float32 build."""
     small = ("--set", 'detector.backbone="resnet18"', "--limit", "4")

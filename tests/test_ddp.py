@@ -15,6 +15,8 @@ from alfredfc.torchrun import Ranks
 from alfredfc.train import rank_slice
 from test_data import write_tiny_dataset
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 # a tiny model; dropout 0 so that the only difference between the runs is the order of float sums
 FLAGS = ["--steps", "60", "--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4",
          "--context-regions", "4", "--lr", "2e-3", "--max-tokens", "16", "--dropout", "0", "--batch-size", "8",

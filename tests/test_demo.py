@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from alfredfc.cli import main
 from alfredfc.paths import RECIPES_DIR
+
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
 
 SMALL = ["--episodes", "4", "--set", "split.sizes.train=20", "--set", "split.sizes.val=4", "--set",
          "split.sizes.test=8"]

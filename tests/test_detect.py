@@ -22,6 +22,8 @@ from alfredfc.detector.weights import (
     save_class_names,
 )
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 CONFIG = DetectorConfig(
     random_init=True, min_size=300, max_size=1000, score_threshold=0.0, max_regions=12, rpn_post_nms_top_n=100,
     batch_size=2, seed=7,

@@ -14,6 +14,8 @@ from alfredfc.detector.evaluate import coco_stats, found_at_iou
 from alfredfc.detector.train import class_names
 from alfredfc.synth import generate_root
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 
 def test_found_at_iou_is_the_builds_rule():
     truth = [10, 10, 110, 110]

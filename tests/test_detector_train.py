@@ -24,6 +24,8 @@ from alfredfc.recipe import apply_overrides, load_recipe
 from alfredfc.synth import generate_root
 from conftest import build_args
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 TINY = {"model.min_size": 96, "model.max_size": 96, "train.box_batch_size_per_image": 32,
         "train.rpn_post_nms_top_n_train": 100, "train.batch_size": 2, "train.warmup_iterations": 1,
         "train.learning_rate": 0.001, "data.frame_stride": 1000}

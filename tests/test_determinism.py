@@ -5,8 +5,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from alfredfc.cli import main
 from conftest import build_args
+
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
 
 
 def tree(root: Path) -> dict[str, bytes]:

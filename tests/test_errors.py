@@ -73,6 +73,7 @@ def test_sof_rule_on_a_region_of_the_true_class(tiny, tmp_path):
     assert missed and all(r["error"] == "FN" and r["category"] == "SOF" for r in missed)
 
 
+@pytest.mark.slow
 def test_evaluate_errors_writes_the_grid_and_csv(built_dataset, tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["train", str(built_dataset), "--run-dir", str(run), "--steps", "4", "--eval-every", "2",

@@ -79,6 +79,7 @@ def assert_rows_equal_build(rows, build: Path, split: str, features_dtype: str |
             assert image["bytes"] == (build / pairs[sample["episode"]]["images"][frame]).read_bytes()
 
 
+@pytest.mark.slow
 def test_datasets_loads_every_row_equal_to_the_build(exported, built_dataset, tmp_path):
     manifest = read_manifest(built_dataset)
     loaded = datasets.load_dataset("parquet", data_files=data_files(exported), cache_dir=str(tmp_path / "cache"))
@@ -159,6 +160,7 @@ def test_export_batches_equal_the_build_batches(exported, built_dataset, tmp_pat
         ExportDataset(exported, "train", K + 1)
 
 
+@pytest.mark.slow
 def test_train_on_the_export_equals_training_on_the_build(exported, built_dataset, tmp_path):
     flags = ["--steps", "4", "--eval-every", "2", "--hidden", "32", "--layers", "2", "--heads", "2",
              "--context-regions", "4", "--max-tokens", "16", "--lr", "1e-3", "--seeds", "1"]

@@ -25,6 +25,8 @@ from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
 from conftest import SYNTH_SEED, build_args
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 REPO = Path(__file__).resolve().parents[1]
 FAULT_EPISODES = 48  # one fault per episode, 5 kept usable
 

@@ -18,6 +18,8 @@ from hypothesis import strategies as st
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.io import to_json
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 VENDORED = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
 ORIGINALS = sorted(p for p in VENDORED.glob("*/*/*/traj_data.json"))
 

@@ -27,6 +27,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from conftest import build_args  # noqa: E402
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 LIMIT = ("--limit", "3")
 # stage -> how many events of it a 3-episode build has (the kill point is drawn from 1..n)
 STAGES = {"scan": 20, "extract": 3, "detect": 10, "chunk": 5, "assemble": 7, "samples": 3, "rejects": 1,

@@ -21,6 +21,8 @@ from alfredfc.cli import main
 from alfredfc.paths import DEFAULT_RECIPE, RECIPES_DIR
 from alfredfc.recipe import load_recipe
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 FIXTURE = Path(__file__).resolve().parent / "fixtures" / "alfred-real-frames"
 SHARED_REAL = Path(__file__).resolve().parents[2] / "shared" / "alfred-real-pixels"
 TASK_TYPES = '["pick_two_obj_and_place","pick_heat_then_place_in_recep","pick_clean_then_place_in_recep"]'

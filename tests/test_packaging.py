@@ -55,6 +55,7 @@ def test_the_lock_pins_every_declared_dependency():
         assert name in pinned, f"constraints.txt does not pin {name} (refresh it: bash .ci/lock)"
 
 
+@pytest.mark.slow
 def test_the_wheel_carries_the_recipes_and_the_manifest_and_finds_them(tmp_path):
     """Builds the wheel (no download: the build backend is the installed setuptools), unpacks it alone and asks
     the installed layout, from a folder outside the checkout, where its recipes are."""

@@ -63,6 +63,7 @@ def test_rank_scores_every_candidate_like_single_rows(kind, tokenizer):
     assert 0.0 <= ranking.best_probability <= 1.0
 
 
+@pytest.mark.slow
 def test_rank_command_on_a_trained_run(tmp_path, capsys):
     data = write_tiny_dataset(tmp_path / "data", seed=3, pairs=(8, 4, 4))
     main(["train", str(data), "--run-dir", str(tmp_path / "run"), "--steps", "4", "--eval-every", "2",

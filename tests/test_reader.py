@@ -340,6 +340,7 @@ def independent_extraction(traj_path):
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("root, trajectories, without_pair", REAL_ROOTS)
 def test_real_episodes_match_an_independent_extraction(root, trajectories, without_pair):
     scans = list(walk_episodes(root, check_frames=False))
@@ -360,6 +361,7 @@ def test_real_episodes_match_an_independent_extraction(root, trajectories, witho
     assert no_pair == without_pair
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("root, trajectories, without_pair", REAL_ROOTS)
 def test_real_masks_agree_with_point_and_bbox(root, trajectories, without_pair):
     for scan in walk_episodes(root, check_frames=False):

@@ -10,6 +10,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import alfredfc
 from alfredfc.alfred.walk import walk_episodes
@@ -34,6 +35,7 @@ def test_every_torch_load_is_weights_only():
     assert [c for c in calls if c[2] != "True"] == []
 
 
+@pytest.mark.slow
 def test_hostile_episode_ids_never_name_output_files(synth_root, tmp_path, capsys):
     root = tmp_path / "root"
     train = root / "full_2.1.0" / "train"

@@ -34,6 +34,7 @@ def copy_episodes(destination_root, count):
     return copies
 
 
+@pytest.mark.slow
 @needs_real
 def test_scan_reports_the_real_counts(capsys, tmp_path):
     report = scan_json(capsys, "--alfred-root", str(REAL_ROOT), "--jsonl", str(tmp_path / "episodes.jsonl"))
@@ -52,6 +53,7 @@ def test_scan_reports_the_real_counts(capsys, tmp_path):
     assert "1034" in text and "3178" in text and "no_pickup_put_pair" in text and "1110 matching" in text
 
 
+@pytest.mark.slow
 @needs_real
 def test_manifest_command_reproduces_the_shipped_manifest(tmp_path, capsys):
     out = tmp_path / "manifest.jsonl"

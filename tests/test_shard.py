@@ -15,6 +15,8 @@ from alfredfc.stages.outdir import WORK
 from alfredfc.cli import main
 from conftest import build_args
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 # the smallest torchvision Faster R-CNN: every build here is one-process vs sharded, so any backbone shows it
 SMALL = ("--set", 'detector.backbone="resnet18"')
 

@@ -83,6 +83,7 @@ def _signatures(node, path: str, into: dict[str, set]) -> None:
         into.setdefault(path, set()).add(kind(node))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not REAL.is_dir(), reason="no real ALFRED files in ../shared/alfred")
 def test_schema_matches_real_files(summary):
     real: dict[str, set] = {}

@@ -11,6 +11,8 @@ from alfredfc.cli import main
 from alfredfc.metrics import welch_p_value
 from test_data import write_tiny_dataset
 
+pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
+
 TINY_FLAGS = ["--eval-every", "20", "--hidden", "64", "--layers", "2", "--heads", "4", "--context-regions", "4",
               "--lr", "2e-3", "--max-tokens", "16", "--seeds", "1"]  # a tiny model learns the label prior fast at this lr
 
