@@ -14,7 +14,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from alfredfc.dataset.loader import DatasetError, PAIR_KEYS, load_region_arrays, read_jsonl
+from alfredfc.boxes import GEOMETRY_DIM
+from alfredfc.dataset.format import PAIR_FIELDS, PAIRS
+from alfredfc.dataset.io import DatasetError, read_jsonl
+from alfredfc.dataset.loader import load_region_arrays
 from alfredfc.model import ExtendedTDU, Regions
 from alfredfc.model.inputs import concat_regions, stack_rows
 from alfredfc.model.models import DESTINATION_MODE, TARGET_MODE
@@ -49,7 +52,7 @@ def as_regions(features: np.ndarray, geometry: np.ndarray, device) -> Regions:
 def context_of(frame: Frame, regions: int, device) -> Regions:
     """The frame's first ``regions`` regions as context [1, K], padded like the Dataset does."""
     features = np.zeros((regions, frame.features.shape[1]), np.float32)
-    geometry = np.zeros((regions, 7), np.float32)
+    geometry = np.zeros((regions, GEOMETRY_DIM), np.float32)
     count = min(regions, len(frame.features))
     features[:count], geometry[:count] = frame.features[:count], frame.geometry[:count]
     context = as_regions(features, geometry, device)
@@ -104,9 +107,9 @@ def rank_scene(model, tokenizer, instruction: str, target_frame: Frame, destinat
 def scene_from_dataset(root: Path, pair_index: int) -> tuple[dict, Frame, Frame]:
     """The pair record and its two frames' regions from a built dataset."""
     root = Path(root)
-    pairs = [p for p in read_jsonl(root / "pairs.jsonl", PAIR_KEYS) if p["pair_index"] == pair_index]
+    pairs = [p for p in read_jsonl(root / PAIRS, PAIR_FIELDS) if p["pair_index"] == pair_index]
     if not pairs:
-        raise DatasetError(f"{root / 'pairs.jsonl'}: no pair with pair_index {pair_index}")
+        raise DatasetError(f"{root / PAIRS}: no pair with pair_index {pair_index}")
     arrays = load_region_arrays(root)
 
     def frame(key: str) -> Frame:

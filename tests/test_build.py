@@ -15,18 +15,11 @@ import pytest
 
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.boxes import box_iou
+from alfredfc.dataset.format import FRAMES, PAIR_FIELDS, REGIONS, SAMPLE_FIELDS, SPLITS, load_region_array, samples_file
 from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
 from conftest import build_args
 
-PAIR_FIELDS = {"pair_index", "episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
-               "destination_image", "target_box", "destination_box", "mask_method", "mask_confidence",
-               "mask_uncertain", "target_regions",
-               "destination_regions", "instructions", "images"}
-SAMPLE_FIELDS = {"sample_id", "split", "episode", "repeat_idx", "instruction", "instruction_episode", "target_region",
-                 "destination_region", "target_iou", "destination_iou", "y_targ", "y_dest", "y", "negative_kind"}
-REGION_SHAPES = {"features": (1024,), "boxes": (4,), "geometry": (7,), "scores": (), "classes": (),
-                 "pair_index": (), "frame": (), "iou": ()}
 
 
 def tree_digest(root: Path) -> dict[str, str]:
@@ -36,8 +29,8 @@ def tree_digest(root: Path) -> dict[str, str]:
 def load(out: Path):
     manifest = json.loads((out / "manifest.json").read_text())
     pairs = read_jsonl(out / "pairs.jsonl")
-    samples = {split: read_jsonl(out / "samples" / f"{split}.jsonl") for split in ("train", "val", "test")}
-    regions = {name: np.load(out / "regions" / f"{name}.npy", mmap_mode="r") for name in REGION_SHAPES}
+    samples = {split: read_jsonl(out / samples_file(split)) for split in SPLITS}
+    regions = {name: load_region_array(out, name) for name in REGIONS}
     return manifest, pairs, samples, regions
 
 
@@ -51,19 +44,20 @@ def test_build_writes_the_contract(built_dataset, synth_root):
     assert not (built_dataset / ".work").exists()
 
     rows = len(regions["iou"])
-    for name, tail in REGION_SHAPES.items():
-        assert regions[name].shape == (rows, *tail), name
+    for name, array in REGIONS.items():
+        assert regions[name].shape == (rows, *array.shape), name
+        assert regions[name].dtype == array.dtype_of(manifest["features_dtype"]), name
     assert regions["features"].dtype == np.float32 and np.isfinite(regions["features"]).all()
 
     scans = {s.episode_id: s for s in walk_episodes(synth_root) if s.status == "ok"}
-    assert pairs and all(set(p) == PAIR_FIELDS for p in pairs)
+    assert pairs and all(set(p) == set(PAIR_FIELDS) for p in pairs)
     for index, pair in enumerate(pairs):
         assert pair["pair_index"] == index
         truth = scans[pair["episode"]].pair
         assert pair["target_image"] == truth.target_image and pair["destination_image"] == truth.destination_image
         assert tuple(pair["target_box"]) == tuple(truth.target_box)
         assert pair["mask_method"] == "replay" and pair["mask_confidence"] == 1.0 and not pair["mask_uncertain"]
-        for frame, code in (("target", 0), ("destination", 1)):
+        for code, frame in enumerate(FRAMES):
             start, stop = pair[f"{frame}_regions"]
             assert (regions["pair_index"][start:stop] == index).all() and (regions["frame"][start:stop] == code).all()
             ious = box_iou(np.asarray(regions["boxes"][start:stop]), np.asarray([pair[f"{frame}_box"]]))[:, 0]
@@ -73,7 +67,7 @@ def test_build_writes_the_contract(built_dataset, synth_root):
     counts = manifest["counts"]
     episode_split = {}
     for split, lines in samples.items():
-        assert all(set(s) == SAMPLE_FIELDS and s["split"] == split for s in lines)
+        assert all(set(s) == set(SAMPLE_FIELDS) and s["split"] == split for s in lines)
         assert sum(s["y"] for s in lines) * 2 == len(lines), f"{split} is not balanced"
         assert counts[split]["samples"] == len(lines)
         for s in lines:

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 import torch
 
-from alfredfc.dataset.loader import DatasetError, FetchCarryDataset, collate, split_instructions
+from alfredfc.dataset.format import REGIONS
+from alfredfc.dataset.io import DatasetError
+from alfredfc.dataset.loader import FetchCarryDataset, collate, split_instructions
 from alfredfc.model import Text
 
 OBJECTS = ["apple", "mug", "book", "pencil", "soap", "kettle"]
@@ -30,7 +32,7 @@ def write_tiny_dataset(root: Path, seed: int, pairs=(40, 12, 12), regions_per_fr
     rng = np.random.default_rng(seed)
     classes = OBJECTS + RECEPTACLES
     prototypes = rng.normal(size=(len(classes), feature_dim)).astype(np.float32)
-    arrays = {k: [] for k in ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")}
+    arrays = {name: [] for name in REGIONS}
     pair_records, samples, row = [], {"train": [], "val": [], "test": []}, 0
     split_of = ["train"] * pairs[0] + ["val"] * pairs[1] + ["test"] * pairs[2]
     for index, split in enumerate(split_of):
@@ -100,11 +102,9 @@ def write_tiny_dataset(root: Path, seed: int, pairs=(40, 12, 12), regions_per_fr
                     "target_iou": arrays["iou"][t], "destination_iou": arrays["iou"][d],
                     "y_targ": y_targ, "y_dest": y_dest, "y": y_targ & y_dest, "negative_kind": k,
                 })
-    dtypes = {"features": np.float32, "boxes": np.float32, "geometry": np.float32, "scores": np.float32,
-              "classes": np.int64, "pair_index": np.int32, "frame": np.uint8, "iou": np.float32}
     (root / "regions").mkdir(parents=True, exist_ok=True)
     for name, values in arrays.items():
-        np.save(root / "regions" / f"{name}.npy", np.asarray(values, dtype=dtypes[name]))
+        np.save(root / REGIONS[name].file, np.asarray(values, dtype=REGIONS[name].dtype_of("float32")))
     write_jsonl(root / "pairs.jsonl", [{k: v for k, v in p.items() if not k.startswith("_")} for p in pair_records])
     for split, records in samples.items():
         write_jsonl(root / "samples" / f"{split}.jsonl", records)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from alfredfc.cli import main
-from alfredfc.inspect.contents import load_contents
+from alfredfc.dataset.format import load_contents
 from alfredfc.inspect.errors import CATEGORIES, error_rows
 from alfredfc.metrics import Prediction
 from test_data import write_tiny_dataset

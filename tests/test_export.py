@@ -16,14 +16,14 @@ datasets = pytest.importorskip("datasets")
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from alfredfc.dataset.io import read_jsonl, read_manifest  # noqa: E402
 from alfredfc.cli import main  # noqa: E402
-from alfredfc.dataset.loader import DatasetError, FetchCarryDataset, collate, open_split  # noqa: E402
+from alfredfc.dataset.format import (FEATURE_DIM, FRAMES, REGIONS, SAMPLE_FIELDS, SPLITS, load_region_array,  # noqa: E402
+                                     read_manifest, signed_files)
+from alfredfc.dataset.io import DatasetError, read_jsonl  # noqa: E402
+from alfredfc.dataset.loader import FetchCarryDataset, collate, open_split  # noqa: E402
 from alfredfc.export.reader import ExportDataset  # noqa: E402
-from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,  # noqa: E402
+from alfredfc.export.schema import (CONTEXT_FIELDS, context_column, export_features, image_column,  # noqa: E402
                                     region_column)
-from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, load_region_array  # noqa: E402
-from alfredfc.inspect.validate import SAMPLE_FIELDS  # noqa: E402
 from alfredfc.model.tokenizer import TRAIN_SPLIT_VOCAB, load_tokenizer, prepare_vocabulary  # noqa: E402
 from alfredfc.train import batch_indices, make_tokenize  # noqa: E402
 
@@ -60,13 +60,13 @@ def assert_rows_equal_build(rows, build: Path, split: str, features_dtype: str |
     samples = read_jsonl(build / "samples" / f"{split}.jsonl")
     pairs = {p["episode"]: p for p in read_jsonl(build / "pairs.jsonl")}
     loader = FetchCarryDataset(build, split, K)
-    arrays = {name: load_region_array(build, name) for name in REGION_ARRAYS}
+    arrays = {name: load_region_array(build, name) for name in REGIONS}
     assert len(rows) == len(samples) == len(loader) > 0
     for index, (row, sample) in enumerate(zip(rows, samples)):
         assert {name: row[name] for name in SAMPLE_FIELDS} == sample
         item = loader[index]
         for frame in FRAMES:
-            for name in REGION_ARRAYS:
+            for name in REGIONS:
                 value, expected = np.asarray(row[region_column(frame, name)]), arrays[name][sample[f"{frame}_region"]]
                 assert np.array_equal(value, expected), (index, frame, name)
                 assert features_dtype is None or value.dtype == expected.dtype, (index, frame, name)
@@ -98,7 +98,7 @@ def test_load_dataset_on_the_folder_reads_the_card(exported, built_dataset, tmp_
     counts = json.loads((exported / "export.json").read_text())["build"]["counts"]
     assert {split: loaded[split].num_rows for split in SPLITS} == {s: counts[s]["samples"] for s in SPLITS}
     assert loaded["val"].features["target_context_features"] == datasets.List(
-        datasets.List(datasets.Value(dtype), length=1024), length=K)
+        datasets.List(datasets.Value(dtype), length=FEATURE_DIM), length=K)
 
 
 def test_pandas_reads_the_same_files(exported, built_dataset):
@@ -221,7 +221,8 @@ def test_a_float16_build_exports_float16_features(built_dataset, tmp_path):
     shutil.copytree(built_dataset, half)
     write_npy_atomic(half / "regions" / "features.npy", np.load(half / "regions" / "features.npy").astype(np.float16))
     manifest = read_manifest(half)
-    write_json_atomic(half / "manifest.json", {**manifest, "features_dtype": "float16", "files": file_checksums(half)})
+    write_json_atomic(half / "manifest.json",
+                      {**manifest, "features_dtype": "float16", "files": file_checksums(half, signed_files(half))})
     assert main(["validate", str(half)]) == 0
     to = tmp_path / "hub"
     assert main(["export", str(half), "--to", str(to), "--no-progress"]) == 0

@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from alfredfc.alfred.walk import ALL_SPLITS, EpisodeScan, walk_episodes
-from alfredfc.stages.outdir import WORK, output_lock
+from alfredfc.dataset.format import WORK
+from alfredfc.stages.outdir import output_lock
 from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
 from conftest import SYNTH_SEED, build_args

@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 from alfredfc.cli import main
+from alfredfc.dataset.format import SPLITS
 from alfredfc.inspect.validate import validate_dataset
-
-SPLITS = ("train", "val", "test")
 
 
 @pytest.fixture

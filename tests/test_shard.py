@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from alfredfc.stages.outdir import WORK
+from alfredfc.dataset.format import WORK
 from alfredfc.cli import main
 from conftest import build_args
 

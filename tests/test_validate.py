@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from alfredfc.dataset.format import signed_files
 from alfredfc.dataset.io import file_checksums, read_jsonl, write_json_atomic, write_jsonl_atomic, write_npy_atomic
 from alfredfc.cli import main
 
@@ -82,7 +83,7 @@ def test_changed_image_and_unlisted_file_are_named(built_dataset, tmp_path, caps
 def _rewrite_with_checksums(out: Path) -> None:
     """Re-sign the manifest so only the semantic checks can catch what was planted."""
     manifest = json.loads((out / "manifest.json").read_text())
-    write_json_atomic(out / "manifest.json", dict(manifest, files=file_checksums(out)))
+    write_json_atomic(out / "manifest.json", dict(manifest, files=file_checksums(out, signed_files(out))))
 
 
 def test_semantic_corruptions_are_each_named(built_dataset, tmp_path, capsys):

@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from alfredfc.dataset.loader import is_export, open_split
-    from alfredfc.inspect.contents import load_contents
+    from alfredfc.dataset.format import load_contents
     from alfredfc.inspect.errors import TINY_AREA, write_error_analysis
     from alfredfc.metrics import COUNTS
     from alfredfc.train import load_trained, mean_std, predict, prediction_summary, seed_dirs

@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from alfredfc.inspect import show
-    from alfredfc.inspect.contents import load_contents
+    from alfredfc.dataset.format import load_contents
 
     if (args.sample_id is None) == (args.grid is None):
         print("alfredfc show: give either SAMPLE_ID or --grid N", file=sys.stderr)

@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
         result = stats.alfred_root_stats(args.alfred_root, args.tokenisation)
         text = stats.format_text_stats(result)
     else:
-        from alfredfc.inspect.contents import load_contents
+        from alfredfc.dataset.format import load_contents
 
         result = stats.dataset_stats(load_contents(args.out), args.tokenisation)
         text = stats.format_stats(result)

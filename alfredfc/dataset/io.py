@@ -1,4 +1,5 @@
-"""Atomic, checksummed writes: nothing in OUT is ever visible under its final name half-written.
+"""General I/O: atomic writes (nothing in OUT is ever visible under its final name half-written), canonical JSON,
+JSONL reading and checksums.
 
 Every writer writes to ``<name>.tmp-<pid>`` in the same folder, flushes and fsyncs, then renames; a rename within
 one file system is atomic, so a reader (or a resumed build) sees either the old file or the whole new one.
@@ -13,6 +14,10 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
+
+
+class DatasetError(ValueError):
+    """A dataset file that cannot be read as the documented output format; the message names the file."""
 
 
 def _temporary(path: Path) -> Path:
@@ -69,17 +74,24 @@ def write_npy_atomic(path: Path, array: np.ndarray) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def read_jsonl(path: Path) -> list[dict]:
-    """Every line of a JSONL file; a malformed line raises ValueError naming the file and line."""
+def read_jsonl(path: Path, required: Iterable[str] = ()) -> list[dict]:
+    """Every line of a JSONL file (blank lines skipped); a DatasetError naming the file (and line) when it is not
+    there, a line is not JSON, or a line lacks one of the ``required`` keys."""
+    if not Path(path).is_file():
+        raise DatasetError(f"{path}: file not found")
     rows = []
     with open(path, "rb") as f:
         for number, line in enumerate(f, start=1):
             if not line.strip():
                 continue
             try:
-                rows.append(json.loads(line))
+                row = json.loads(line)
             except ValueError as error:  # JSON or UTF-8
-                raise ValueError(f"{path}:{number}: not valid JSON ({error})") from None
+                raise DatasetError(f"{path}:{number}: not valid JSON ({error})") from None
+            missing = [key for key in required if not isinstance(row, dict) or key not in row]
+            if missing:
+                raise DatasetError(f"{path}:{number}: missing {', '.join(missing)}")
+            rows.append(row)
     return rows
 
 
@@ -91,25 +103,6 @@ def sha256_file(path: Path, chunk_size: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
-def file_checksums(root: Path, relative_paths: Iterable[str] | None = None) -> dict[str, str]:
-    """sha256 of files under ``root`` keyed by relative POSIX path, sorted; by default every file but the manifest,
-    the build's ``.work/`` folder and temporary files."""
-    if relative_paths is None:
-        relative_paths = [
-            p.relative_to(root).as_posix() for p in root.rglob("*")
-            if p.is_file() and ".tmp-" not in p.name and p.relative_to(root).parts[0] not in ("manifest.json", ".work")
-        ]
+def file_checksums(root: Path, relative_paths: Iterable[str]) -> dict[str, str]:
+    """sha256 of files under ``root`` keyed by relative POSIX path, sorted."""
     return {relative: sha256_file(root / relative) for relative in sorted(relative_paths)}
-
-
-def read_manifest(out: Path) -> dict:
-    path = out / "manifest.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no manifest: {out} is not a finished alfredfc build")
-    try:
-        manifest = json.loads(path.read_bytes())
-    except ValueError as error:  # truncated or not UTF-8
-        raise ValueError(f"{path}: not valid JSON ({error})") from None
-    if not isinstance(manifest, dict):
-        raise ValueError(f"{path}: the top level is {type(manifest).__name__}, not an object")
-    return manifest

@@ -8,7 +8,6 @@ instruction negative the regions are those of ``episode`` and only the instructi
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,15 +15,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from alfredfc.boxes import GEOMETRY_DIM
+from alfredfc.dataset.format import MANIFEST, PAIR_FIELDS, PAIRS, SAMPLE_FIELDS, SPLITS, load_region_array, samples_file
+from alfredfc.dataset.io import DatasetError, read_jsonl
 from alfredfc.model.inputs import Regions, SampleBatch, Text
-
-SPLITS = ("train", "val", "test")
-SAMPLE_KEYS = ("sample_id", "episode", "instruction", "target_region", "destination_region", "y_targ", "y_dest", "y")
-PAIR_KEYS = ("pair_index", "episode", "target_regions", "destination_regions")
-
-
-class DatasetError(ValueError):
-    """A dataset file that cannot be read as the documented output format; the message names the file."""
 
 
 @dataclass(frozen=True)
@@ -49,36 +43,13 @@ class FetchCarryItem:
     y: int
 
 
-def read_jsonl(path: Path, required: tuple[str, ...]) -> list[dict]:
-    if not path.is_file():
-        raise DatasetError(f"{path}: file not found")
-    records = []
-    with open(path, encoding="utf-8") as f:
-        for number, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError as error:
-                raise DatasetError(f"{path}:{number}: not valid JSON ({error.msg})") from None
-            missing = [key for key in required if key not in record]
-            if missing:
-                raise DatasetError(f"{path}:{number}: missing {', '.join(missing)}")
-            records.append(record)
-    return records
-
-
 def load_region_arrays(root: Path) -> dict[str, np.ndarray]:
-    arrays = {}
-    for name in ("features", "geometry"):
-        path = root / "regions" / f"{name}.npy"
-        if not path.is_file():
-            raise DatasetError(f"{path}: file not found")
-        arrays[name] = np.load(path, mmap_mode="r", allow_pickle=False)
+    """The ``features`` and ``geometry`` arrays, memory-mapped: what a model reads of a region."""
+    arrays = {name: load_region_array(root, name) for name in ("features", "geometry")}
     features, geometry = arrays["features"], arrays["geometry"]
-    if features.ndim != 2 or geometry.shape != (features.shape[0], 7):
-        raise DatasetError(f"{root / 'regions'}: features {features.shape} and geometry {geometry.shape} "
-                           "are not [R, D] and [R, 7]")
+    if features.ndim != 2 or geometry.shape != (features.shape[0], GEOMETRY_DIM):
+        raise DatasetError(f"{Path(root) / 'regions'}: features {features.shape} and geometry {geometry.shape} "
+                           f"are not [R, D] and [R, {GEOMETRY_DIM}]")
     return arrays
 
 
@@ -88,7 +59,7 @@ def split_instructions(root: Path, split: str = "train") -> list[str]:
         from alfredfc.export.reader import export_instructions
 
         return export_instructions(root, split)
-    return [s["instruction"] for s in read_jsonl(Path(root) / "samples" / f"{split}.jsonl", SAMPLE_KEYS)]
+    return [s["instruction"] for s in read_jsonl(Path(root) / samples_file(split), SAMPLE_FIELDS)]
 
 
 def is_export(root: Path) -> bool:
@@ -111,13 +82,13 @@ def identity_file(root: Path) -> Path:
     """The file whose sha256 identifies a dataset for a training run: the build's manifest or the export's."""
     from alfredfc.export.layout import EXPORT_JSON
 
-    return Path(root) / (EXPORT_JSON if is_export(root) else "manifest.json")
+    return Path(root) / (EXPORT_JSON if is_export(root) else MANIFEST)
 
 
 def region_arrays(arrays: dict[str, np.ndarray], rows: np.ndarray, pad_to: int) -> RegionArrays:
     """Rows of the ``features``/``geometry`` arrays as float32, zero-padded to ``pad_to`` (mask False there)."""
     features = np.zeros((pad_to, arrays["features"].shape[1]), np.float32)
-    geometry = np.zeros((pad_to, 7), np.float32)
+    geometry = np.zeros((pad_to, GEOMETRY_DIM), np.float32)
     mask = np.zeros(pad_to, bool)
     features[: len(rows)] = arrays["features"][rows]
     geometry[: len(rows)] = arrays["geometry"][rows]
@@ -138,10 +109,10 @@ class FetchCarryDataset(Dataset):
         self.root = Path(root)
         self.context_regions = context_regions
         self.arrays = load_region_arrays(self.root)
-        pairs_path = self.root / "pairs.jsonl"
-        self.pairs = {p["episode"]: p for p in read_jsonl(pairs_path, PAIR_KEYS)}
-        samples_path = self.root / "samples" / f"{split}.jsonl"
-        self.samples = read_jsonl(samples_path, SAMPLE_KEYS)
+        pairs_path = self.root / PAIRS
+        self.pairs = {p["episode"]: p for p in read_jsonl(pairs_path, PAIR_FIELDS)}
+        samples_path = self.root / samples_file(split)
+        self.samples = read_jsonl(samples_path, SAMPLE_FIELDS)
         rows = self.arrays["features"].shape[0]
         for number, sample in enumerate(self.samples, 1):
             pair = self.pairs.get(sample["episode"])

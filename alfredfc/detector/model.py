@@ -41,9 +41,9 @@ from torchvision.models.detection.transform import resize_boxes
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from alfredfc.boxes import box_geometry
+from alfredfc.dataset.format import FEATURE_DIM
 from alfredfc.detector.weights import DetectorWeights, DetectorWeightsError, resolve_weights
 
-FEATURE_DIM = 1024  # TwoMLPHead.fc6 output
 # "resnet50" is torchvision's fasterrcnn_resnet50_fpn (v1); the smaller ones are the same FasterRCNN (FPN, RPN,
 # TwoMLPHead with its 1024-d fc6) on a smaller ResNet, for detectors trained in minutes on a CPU (the demo).
 BACKBONES = ("resnet50", "resnet34", "resnet18")

@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 from torch.utils.data import Dataset
 
-from alfredfc.dataset.loader import SPLITS, DatasetError, FetchCarryItem, RegionArrays
+from alfredfc.dataset.format import SAMPLE_FIELDS, SPLITS
+from alfredfc.dataset.io import DatasetError
+from alfredfc.dataset.loader import FetchCarryItem, RegionArrays
 from alfredfc.export.layout import read_export, require_hub
 from alfredfc.export.schema import CONTEXT_FIELDS, FRAMES, context_column, region_column, to_numpy
-from alfredfc.inspect.validate import SAMPLE_FIELDS
 
 CANDIDATE_ARRAYS = ("features", "geometry")  # the RegionArrays fields a candidate has (its mask is one True)
 

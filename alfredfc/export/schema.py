@@ -1,8 +1,9 @@
-"""The export's row: one Parquet row per sample, its columns derived from the build's own declarations.
+"""The export's row: one Parquet row per sample, its columns derived from the output format
+(``alfredfc.dataset.format``).
 
-Columns, in order: every field of a sample line (``alfredfc.stages.samples.Sample``); for each of the two
-candidates, its row of every ``regions/`` array (``target_region_features``, ``target_region_boxes``, ...); for
-each frame, its K context regions as ``alfredfc.dataset.loader.FetchCarryDataset`` gives them (the ``RegionArrays`` fields:
+Columns, in order: every field of a sample line (``SAMPLE_FIELDS``); for each of the two candidates, its row of
+every ``regions/`` array (``target_region_features``, ``target_region_boxes``, ...); for each frame, its K context
+regions as ``alfredfc.dataset.loader.FetchCarryDataset`` gives them (the ``RegionArrays`` fields:
 ``target_context_features`` [K, D], ``target_context_geometry`` [K, 7], ``target_context_mask`` [K]); and the two
 images as ``datasets`` Image values with their bytes embedded. Features keep the build's dtype.
 """
@@ -13,11 +14,9 @@ import dataclasses
 
 import numpy as np
 
+from alfredfc.dataset.format import FRAMES, REGIONS, SAMPLE_FIELDS
 from alfredfc.dataset.loader import RegionArrays
-from alfredfc.inspect.contents import REGION_ARRAYS
-from alfredfc.inspect.validate import REGION_SHAPES, SAMPLE_FIELDS
 
-FRAMES = ("target", "destination")
 CONTEXT_FIELDS = tuple(field.name for field in dataclasses.fields(RegionArrays))
 PYTHON_DTYPES = {str: "string", int: "int64", float: "float64"}
 
@@ -36,17 +35,14 @@ def image_column(frame: str) -> str:
 
 def array_dtype(name: str, features_dtype: str) -> str:
     """dtype of a regions/ array (``features``: the build's) or of a RegionArrays field (``mask``: bool)."""
-    if name == "features":
-        return np.dtype(features_dtype).name
-    if name not in REGION_SHAPES:
+    if name not in REGIONS:
         return "bool"
-    return np.dtype(REGION_SHAPES[name][1]).name
+    return REGIONS[name].dtype_of(features_dtype).name
 
 
 def array_shape(name: str) -> tuple[int, ...]:
     """Per-row shape of a regions/ array (``()`` for a per-region scalar)."""
-    columns = REGION_SHAPES.get(name, (None, None))[0]
-    return () if columns is None else (columns,)
+    return REGIONS[name].shape if name in REGIONS else ()
 
 
 def export_features(features_dtype: str, context_regions: int):
@@ -61,7 +57,7 @@ def export_features(features_dtype: str, context_regions: int):
 
     columns = {name: Value(PYTHON_DTYPES[kind]) for name, kind in SAMPLE_FIELDS.items()}
     for frame in FRAMES:
-        for name in REGION_ARRAYS:
+        for name in REGIONS:
             columns[region_column(frame, name)] = nested(array_dtype(name, features_dtype), array_shape(name))
         for name in CONTEXT_FIELDS:
             shape = (context_regions, *array_shape(name))

@@ -16,13 +16,12 @@ import numpy as np
 
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.stages.samples import SampleConfig
+from alfredfc.dataset.format import FRAMES, SAMPLE_FIELDS, SPLITS
 from alfredfc.dataset.io import file_checksums
 from alfredfc.export.layout import CARD, EXPORT_JSON, read_export, require_hub, split_pattern
-from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,
-                                    region_column, to_numpy)
-from alfredfc.inspect.contents import SPLITS
-from alfredfc.inspect.validate import (IOU_TOLERANCE, SAMPLE_FIELDS, check_files, check_sample_row, check_schema,
-                                       check_splits)
+from alfredfc.export.schema import (CONTEXT_FIELDS, context_column, export_features, image_column, region_column,
+                                    to_numpy)
+from alfredfc.inspect.validate import IOU_TOLERANCE, check_files, check_sample_row, check_schema, check_splits
 
 EXPORT_KEYS = ("format", "format_version", "created_by", "context_regions", "features_dtype", "splits", "build",
                "build_manifest_sha256", "files")

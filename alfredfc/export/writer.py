@@ -18,16 +18,16 @@ import numpy as np
 from tqdm import tqdm
 
 import alfredfc
-from alfredfc.dataset.io import file_checksums, read_manifest, sha256_file, write_bytes_atomic, write_json_atomic
+from alfredfc.dataset.format import (FRAMES, MANIFEST, REGIONS, SAMPLE_FIELDS, SPLITS, load_contents, load_region_array,
+                                     read_manifest)
+from alfredfc.dataset.io import file_checksums, sha256_file, write_bytes_atomic, write_json_atomic
 from alfredfc.dataset.loader import frame_context
 from alfredfc.export.card import render_card
 from alfredfc.export.layout import (CARD, DATA_DIR, EXPORT_FORMAT, EXPORT_FORMAT_VERSION, EXPORT_JSON, LICENSE,
                                     shard_name)
-from alfredfc.export.schema import (CONTEXT_FIELDS, FRAMES, context_column, export_features, image_column,
-                                    region_column, to_arrow)
-from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, load_contents, load_region_array
+from alfredfc.export.schema import (CONTEXT_FIELDS, context_column, export_features, image_column, region_column,
+                                    to_arrow)
 from alfredfc.inspect.resplit import refuse_if_corrupt
-from alfredfc.inspect.validate import SAMPLE_FIELDS
 from alfredfc.paths import ALFRED_LICENSE, DATASHEET
 
 
@@ -88,7 +88,7 @@ def export_dataset(request: ExportRequest) -> ExportSummary:
             "created_by": f"alfredfc {alfredfc.__version__}", "context_regions": request.context_regions,
             "features_dtype": manifest["features_dtype"], "splits": splits,
             "build": {key: value for key, value in manifest.items() if key != "files"},
-            "build_manifest_sha256": sha256_file(build / "manifest.json"),
+            "build_manifest_sha256": sha256_file(build / MANIFEST),
             "files": file_checksums(tmp, [p.relative_to(tmp).as_posix() for p in tmp.rglob("*") if p.is_file()]),
         })
         if to.is_dir():
@@ -131,7 +131,7 @@ def _row_group(build: Path, samples, pairs: dict, schema, context_regions: int):
     """One row group's table; the region arrays are mapped here and unmapped when it returns (flat memory)."""
     import pyarrow as pa
 
-    arrays = {name: load_region_array(build, name) for name in REGION_ARRAYS}
+    arrays = {name: load_region_array(build, name) for name in REGIONS}
     columns: dict[str, list] = {name: [] for name in schema.names}
     for sample in samples:
         pair = pairs[sample["episode"]]
@@ -139,7 +139,7 @@ def _row_group(build: Path, samples, pairs: dict, schema, context_regions: int):
             columns[name].append(sample[name])
         for frame in FRAMES:
             row = sample[f"{frame}_region"]
-            for name in REGION_ARRAYS:
+            for name in REGIONS:
                 columns[region_column(frame, name)].append(np.asarray(arrays[name][row]))
             context = frame_context(arrays, pair[f"{frame}_regions"], context_regions)
             for name in CONTEXT_FIELDS:

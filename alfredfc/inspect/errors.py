@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from alfredfc.stages.samples import SampleConfig
-from alfredfc.inspect.contents import Contents, load_region_array
+from alfredfc.dataset.format import Contents, load_region_array
 from alfredfc.inspect.show import render_sample, tile_sheet, write_png
 from alfredfc.metrics import MODES, Prediction
 

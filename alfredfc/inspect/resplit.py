@@ -14,14 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
+from alfredfc.dataset.format import (MANIFEST, REJECTS, SPLITS, load_contents, load_region_array, read_manifest,
+                                     samples_file, signed_files)
 from alfredfc.stages.assemble import pair_candidates, write_samples
 from alfredfc.stages.rejects import sample_rejects
 from alfredfc.stages.samples import SampleConfig
 from alfredfc.stages.split import SplitConfig, SplitResult, make_splits
 from alfredfc.dataset.io import (
-    file_checksums, read_manifest, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
+    file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
-from alfredfc.inspect.contents import SPLITS, load_contents, load_region_array, samples_path
 from alfredfc.inspect.validate import check_files
 
 HISTORY_DIR = "history"
@@ -45,7 +46,7 @@ def _archive_previous(out: Path) -> Path:
     history = out / HISTORY_DIR
     taken = [int(p.name) for p in history.iterdir() if p.name.isdigit()] if history.is_dir() else []
     target = history / str(max(taken, default=0) + 1)
-    for relative in ["manifest.json", "rejects.jsonl"] + [samples_path(Path(""), s).as_posix() for s in SPLITS]:
+    for relative in [MANIFEST, REJECTS] + [samples_file(split) for split in SPLITS]:
         if (out / relative).is_file():
             write_bytes_atomic(target / relative, (out / relative).read_bytes())
     return target
@@ -75,13 +76,13 @@ def resplit(out: Path, seed: int, sizes: tuple[int, int, int] | None = None,
                          SampleConfig.of_build(recipe.get("samples", {})), seed)
     previous = _archive_previous(out)
     write_samples(out, result)
-    if (out / "rejects.jsonl").is_file():
+    if (out / REJECTS).is_file():
         kept = [r for r in contents.rejects() if r["stage"] != SPLIT_STAGE]
         rejects = sorted(kept + sample_rejects(list(contents.pairs), result), key=lambda r: (r["episode"], r["stage"]))
-        write_jsonl_atomic(out / "rejects.jsonl", rejects)
+        write_jsonl_atomic(out / REJECTS, rejects)
     manifest = dict(contents.manifest, seed=seed, recipe=recipe, counts=result.counts, shortfalls=result.shortfalls)
     if "build_key" in manifest:  # so that re-running the original build does not take this output for its own
         manifest["build_key"] = dict(manifest["build_key"], recipe=recipe)
-    manifest["files"] = file_checksums(out)
-    write_json_atomic(out / "manifest.json", manifest)
+    manifest["files"] = file_checksums(out, signed_files(out))
+    write_json_atomic(out / MANIFEST, manifest)
     return result, previous

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from alfredfc.dataset.io import write_bytes_atomic
-from alfredfc.inspect.contents import Contents, load_region_array
+from alfredfc.dataset.format import Contents, load_region_array
 
 RED, ORANGE, BLUE = (0, 0, 255), (0, 165, 255), (255, 0, 0)  # OpenCV is BGR
 WHITE, BLACK = (255, 255, 255), (0, 0, 0)

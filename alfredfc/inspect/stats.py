@@ -12,12 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from alfredfc.dataset.format import FRAMES, SPLITS, Contents, load_contents, load_region_array
 from alfredfc.stages.mask import confidence_summary, format_confidence_summary
-from alfredfc.inspect.contents import SPLITS, Contents, load_region_array
 from alfredfc.inspect.text import TextStats, text_stats
 
 NEGATIVE_KINDS = ("none", "region", "instruction", "both")  # "none" = a positive sample
-FRAMES = ("target", "destination")
 IOU_BIN_EDGES = tuple(round(0.1 * k, 1) for k in range(11))
 ALFRED_SOURCE_SPLITS = ("train", "valid_seen", "valid_unseen")
 
@@ -155,3 +154,21 @@ def format_stats(stats: DatasetStats) -> str:
     lines += ["", format_confidence_summary(stats.masks, stats.mask_rejects),
               f"shortfalls: {stats.shortfalls if stats.shortfalls else 'none'}"]
     return "\n".join(lines)
+
+
+def samples_frame(out: Path):
+    """Every sample of every split as a pandas DataFrame, with its image pair's fields joined in.
+
+    One row per sample: the sample line's fields plus ``scene``, ``alfred_split``, ``object_type``,
+    ``receptacle_type``, ``mask_method`` and ``pair_index`` of the pair its regions come from: the table to slice
+    and group when looking at what a build made (``frame.groupby(["split", "negative_kind"]).size()``).
+    """
+    import pandas as pd
+
+    contents = load_contents(out)
+    pair_fields = ["episode", "pair_index", "scene", "alfred_split", "object_type", "receptacle_type", "mask_method"]
+    pairs = pd.DataFrame([{name: pair[name] for name in pair_fields} for pair in contents.pairs], columns=pair_fields)
+    samples = pd.DataFrame(contents.all_samples())
+    if samples.empty:
+        return samples
+    return samples.merge(pairs, on="episode", how="left", validate="many_to_one")

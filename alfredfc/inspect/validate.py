@@ -9,7 +9,6 @@ alone, so they also catch a hand-edited or truncated copy.
 from __future__ import annotations
 
 import math
-import typing
 from collections import Counter
 from pathlib import Path
 
@@ -19,25 +18,14 @@ from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.boxes import box_iou
 from alfredfc.stages.label import region_labels
 from alfredfc.stages.extract import UNCERTAIN_POLICIES
-from alfredfc.stages.samples import NEGATIVE_KINDS, Sample, SampleConfig, sample_id, sample_labels
-from alfredfc.dataset.io import file_checksums, read_jsonl, read_manifest
+from alfredfc.stages.samples import NEGATIVE_KINDS, SampleConfig, sample_id, sample_labels
+from alfredfc.dataset.format import (FEATURE_DTYPES, FRAMES, PAIR_FIELDS, PAIRS, REGIONS, REJECTS, SAMPLE_FIELDS,
+                                     SPLITS, load_region_array, read_manifest, samples_file, signed_files)
+from alfredfc.dataset.io import DatasetError, file_checksums, read_jsonl
 from alfredfc.environment import version_differences
-from alfredfc.inspect.contents import REGION_ARRAYS, SPLITS, region_path, samples_path
 
-FEATURE_SIZE = 1024
-FEATURE_DTYPES = (np.dtype(np.float16), np.dtype(np.float32))  # when the manifest names none
 MANIFEST_KEYS = ("name", "version", "format_version", "created_by", "recipe", "seed", "source", "detector",
                  "counts", "shortfalls", "files")
-PAIR_FIELDS = {"pair_index": int, "episode": str, "alfred_split": str, "scene": int, "object_type": str,
-               "receptacle_type": str, "target_image": str, "destination_image": str, "target_box": list,
-               "destination_box": list, "mask_method": str, "mask_confidence": float,
-               "mask_uncertain": bool, "target_regions": list, "destination_regions": list,
-               "instructions": list, "images": dict}
-SAMPLE_FIELDS = typing.get_type_hints(Sample)
-# (columns, dtype) of each regions/ array; None = any; features' dtype is checked against the manifest
-REGION_SHAPES = {"features": (FEATURE_SIZE, None), "boxes": (4, np.float32), "geometry": (7, np.float32),
-                 "scores": (None, np.float32), "classes": (None, np.int64), "pair_index": (None, np.int32),
-                 "frame": (None, np.uint8), "iou": (None, np.float32)}
 IOU_TOLERANCE = 1e-4
 CHUNK_ROWS = 65536
 
@@ -66,7 +54,7 @@ def check_files(out: Path, manifest: dict, present: dict[str, str] | None = None
     listed = manifest.get("files")
     if not isinstance(listed, dict):
         return ["manifest.json: 'files' is missing or not an object"]
-    present = file_checksums(out) if present is None else present
+    present = file_checksums(out, signed_files(out)) if present is None else present
     problems = []
     for relative, digest in sorted(listed.items()):
         if relative not in present:
@@ -78,34 +66,33 @@ def check_files(out: Path, manifest: dict, present: dict[str, str] | None = None
 
 
 def _load_regions(out: Path, manifest: dict) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The regions/ arrays of the format that load, and what is wrong with their rows, shape, dtype and values."""
     arrays, problems = {}, []
-    for name in REGION_ARRAYS:
-        relative = region_path(Path(""), name).as_posix()
+    for name, spec in REGIONS.items():
         try:
-            arrays[name] = np.load(region_path(out, name), mmap_mode="r", allow_pickle=False)
-        except FileNotFoundError:
-            problems.append(f"{relative}: missing")
+            arrays[name] = load_region_array(out, name)
+        except DatasetError:
+            problems.append(f"{spec.file}: missing")
         except (ValueError, OSError) as error:  # truncated, not an .npy, or pickled
-            problems.append(f"{relative}: cannot be read as .npy ({error})")
+            problems.append(f"{spec.file}: cannot be read as .npy ({error})")
     lengths = {name: array.shape[0] if array.ndim else -1 for name, array in arrays.items()}
     expected_rows = Counter(lengths.values()).most_common(1)[0][0] if lengths else 0
     feature_dtype = _feature_dtype(manifest)
     for name, array in list(arrays.items()):
-        relative = region_path(Path(""), name).as_posix()
-        columns, dtype = REGION_SHAPES[name]
-        dtype = np.dtype(feature_dtype) if name == "features" and feature_dtype else dtype
-        shape = (expected_rows,) if columns is None else (expected_rows, columns)
+        spec = REGIONS[name]
+        shape = (expected_rows, *spec.shape)
         if array.shape != shape:
-            problems.append(f"{relative}: shape {array.shape}, expected {shape}")
+            problems.append(f"{spec.file}: shape {array.shape}, expected {shape}")
             del arrays[name]
-        elif dtype is not None and array.dtype != dtype:
-            problems.append(f"{relative}: dtype {array.dtype}, expected {np.dtype(dtype)}")
-        elif dtype is None and array.dtype not in FEATURE_DTYPES:
-            problems.append(f"{relative}: dtype {array.dtype}, expected one of float16, float32")
-    for name in ("features", "boxes", "geometry", "scores", "iou"):
-        if name in arrays and not _all_finite(arrays[name]):
-            problems.append(f"{region_path(Path(''), name).as_posix()}: holds NaN or infinite values")
-    if "frame" in arrays and not np.isin(arrays["frame"], (0, 1)).all():
+        elif spec.dtype is None and not feature_dtype:
+            if array.dtype not in [np.dtype(dtype) for dtype in FEATURE_DTYPES]:
+                problems.append(f"{spec.file}: dtype {array.dtype}, expected one of {', '.join(FEATURE_DTYPES)}")
+        elif array.dtype != spec.dtype_of(feature_dtype):
+            problems.append(f"{spec.file}: dtype {array.dtype}, expected {spec.dtype_of(feature_dtype)}")
+    for name, array in arrays.items():
+        if REGIONS[name].floating and not _all_finite(array):
+            problems.append(f"{REGIONS[name].file}: holds NaN or infinite values")
+    if "frame" in arrays and not np.isin(arrays["frame"], tuple(range(len(FRAMES)))).all():
         problems.append("regions/frame.npy: values other than 0 (target) and 1 (destination)")
     if "iou" in arrays and ((arrays["iou"] < 0) | (arrays["iou"] > 1)).any():
         problems.append("regions/iou.npy: IoU outside [0, 1]")
@@ -134,14 +121,14 @@ def check_pairs(out: Path, pairs: list[dict], arrays: dict[str, np.ndarray]) -> 
     problems, covered = [], []
     rows = len(arrays["pair_index"]) if "pair_index" in arrays else None
     for line, pair in enumerate(pairs, start=1):
-        where = f"pairs.jsonl:{line}"
+        where = f"{PAIRS}:{line}"
         found = check_schema(where, pair, PAIR_FIELDS)
         problems += found
         if found:
             continue
         if pair["pair_index"] != line - 1:
             problems.append(f"{where}: pair_index {pair['pair_index']}, expected {line - 1} (line order)")
-        for frame in ("target", "destination"):
+        for frame in FRAMES:
             relative = pair["images"].get(frame)
             if not isinstance(relative, str) or not (out / relative).is_file():
                 problems.append(f"{where}: {frame} image {relative!r} missing")
@@ -174,7 +161,7 @@ def check_masks(pairs: list[dict], mask_recipe: dict) -> list[str]:
     if not _type_ok(threshold, float) or policy not in UNCERTAIN_POLICIES:
         return [f"manifest.json: recipe mask.min_confidence {threshold!r} / mask.uncertain {policy!r} not usable"]
     for line, pair in enumerate(pairs, start=1):
-        where = f"pairs.jsonl:{line}"
+        where = f"{PAIRS}:{line}"
         if not isinstance(pair, dict) or check_schema(where, pair, PAIR_FIELDS):
             continue  # reported by check_pairs
         method, confidence, flagged = pair["mask_method"], pair["mask_confidence"], pair["mask_uncertain"]
@@ -204,7 +191,7 @@ def _tiling(spans: list[tuple[int, int]], rows: int) -> list[tuple[int, int]]:
 def _check_region_rows(where: str, frame: str, pair: dict, span, arrays: dict[str, np.ndarray]) -> list[str]:
     start, stop = span
     problems = []
-    code = 0 if frame == "target" else 1
+    code = FRAMES.index(frame)
     if "pair_index" in arrays and (np.asarray(arrays["pair_index"][start:stop]) != pair["pair_index"]).any():
         problems.append(f"{where}: regions/pair_index.npy rows {start}:{stop} are not all {pair['pair_index']}")
     if "frame" in arrays and (np.asarray(arrays["frame"][start:stop]) != code).any():
@@ -228,7 +215,7 @@ def check_samples(contents_pairs: list[dict], samples: dict[str, list[dict]], ar
     problems, seen_ids, seen_triples = [], set(), set()
     for split in SPLITS:
         for line, row in enumerate(samples[split], start=1):
-            where = f"samples/{split}.jsonl:{line}"
+            where = f"{samples_file(split)}:{line}"
             found = check_schema(where, row, SAMPLE_FIELDS)
             problems += found
             if found:
@@ -375,17 +362,24 @@ def check_coverage(out: Path, manifest: dict, pairs: list[dict]) -> list[str]:
     from alfredfc.stages.rejects import coverage_problems
 
     episodes = (manifest.get("source") or {}).get("episodes")
-    try:
-        rejects = read_jsonl(out / "rejects.jsonl")
-    except FileNotFoundError:
-        return ["rejects.jsonl: missing"]
-    except ValueError as error:
-        return [f"rejects.jsonl: {error}"]
+    rejects, problems = _read_lines(out, REJECTS)
+    if problems:
+        return problems
     if not _type_ok(episodes, int):
         return ["manifest.json: source.episodes is missing or not an integer"]
     problems = coverage_problems(episodes, [p for p in pairs if isinstance(p, dict)],
                                  [r for r in rejects if isinstance(r, dict)])
-    return [f"rejects.jsonl: {problem}" for problem in problems]
+    return [f"{REJECTS}: {problem}" for problem in problems]
+
+
+def _read_lines(out: Path, relative: str) -> tuple[list[dict] | None, list[str]]:
+    """The rows of a line file of the build, or the problem that it is missing or not JSON lines."""
+    if not (out / relative).is_file():
+        return None, [f"{relative}: missing"]
+    try:
+        return read_jsonl(out / relative), []
+    except DatasetError as error:
+        return None, [f"{relative}: {error}"]
 
 
 def validate_dataset(out: Path) -> list[str]:
@@ -402,19 +396,15 @@ def validate_dataset(out: Path) -> list[str]:
     except (TypeError, ValueError) as error:
         return problems + [f"manifest.json: recipe [samples] is not usable ({error})"]
     tables = {}
-    for relative in ["pairs.jsonl"] + [samples_path(Path(""), split).as_posix() for split in SPLITS]:
-        try:
-            tables[relative] = read_jsonl(out / relative)
-        except FileNotFoundError:
-            problems.append(f"{relative}: missing")
-        except (ValueError, UnicodeDecodeError) as error:
-            problems.append(f"{relative}: {error}")
-    if len(tables) < 1 + len(SPLITS):
+    for relative in [PAIRS] + [samples_file(split) for split in SPLITS]:
+        tables[relative], found = _read_lines(out, relative)
+        problems += found
+    if None in tables.values():
         return problems
     arrays, found = _load_regions(out, manifest)
     problems += found
-    pairs = tables["pairs.jsonl"]
-    samples = {split: tables[samples_path(Path(""), split).as_posix()] for split in SPLITS}
+    pairs = tables[PAIRS]
+    samples = {split: tables[samples_file(split)] for split in SPLITS}
     problems += check_coverage(out, manifest, pairs)
     problems += check_pairs(out, pairs, arrays)
     problems += check_masks(pairs, (manifest.get("recipe") or {}).get("mask", {}))
@@ -437,8 +427,8 @@ def environment_notes(out: Path) -> list[str]:
 
 def summary(out: Path) -> str:
     """The one line ``validate`` prints for a clean output."""
-    counts = {split: len(read_jsonl(samples_path(Path(out), split))) for split in SPLITS}
-    pairs = len(read_jsonl(Path(out) / "pairs.jsonl"))
-    rows = len(np.load(region_path(Path(out), "iou"), mmap_mode="r", allow_pickle=False))
+    counts = {split: len(read_jsonl(Path(out) / samples_file(split))) for split in SPLITS}
+    pairs = len(read_jsonl(Path(out) / PAIRS))
+    rows = len(load_region_array(out, "iou"))
     return (f"{out}: valid: {pairs} pairs, {rows} regions, samples "
             + " / ".join(f"{split} {n}" for split, n in counts.items()))

@@ -13,14 +13,13 @@ from tqdm import tqdm
 
 import alfredfc
 from alfredfc.alfred.walk import EpisodeScan
+from alfredfc.dataset.format import (FORMAT_VERSION, MANIFEST, PAIR_FIELDS, PAIRS, REGIONS, image_files, output_files,
+                                     samples_file)
 from alfredfc.dataset.io import file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic
 from alfredfc.environment import build_environment
 from alfredfc.stages.chunks import ChunkStore
-from alfredfc.stages.regions import REGION_ARRAYS
 from alfredfc.stages.samples import PairCandidates, SampleConfig
 from alfredfc.stages.split import SplitConfig, make_splits
-
-FORMAT_VERSION = 2  # 2: pairs.jsonl has mask_confidence and mask_uncertain
 
 
 def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
@@ -35,15 +34,10 @@ def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
             else:
                 pairs.append({**entry, "chunk": index})
     total = sum(p["n_target_regions"] + p["n_destination_regions"] for p in pairs)
-    features_dtype = np.dtype(recipe["output"]["features_dtype"])
-    layout = {"features": (features_dtype, (total, 1024)), "boxes": (np.float32, (total, 4)),
-              "geometry": (np.float32, (total, 7)), "scores": (np.float32, (total,)),
-              "classes": (np.int64, (total,)), "pair_index": (np.int32, (total,)),
-              "frame": (np.uint8, (total,)), "iou": (np.float32, (total,))}
-    regions_dir = out / "regions"
-    regions_dir.mkdir(parents=True, exist_ok=True)
-    maps = {name: _open_region_array(regions_dir / f"{name}.npy.tmp", dtype, shape)
-            for name, (dtype, shape) in layout.items()}
+    features_dtype = recipe["output"]["features_dtype"]
+    dtypes = {name: array.dtype_of(features_dtype) for name, array in REGIONS.items()}
+    maps = {name: _open_region_array(_assembling(out, array.file), dtypes[name], (total, *array.shape))
+            for name, array in REGIONS.items()}
 
     row = 0
     by_chunk: dict[int, list[tuple[int, dict]]] = {}
@@ -55,11 +49,11 @@ def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
         for pair_index, pair in by_chunk[index]:
             selected = arrays["slot"] == pair["slot"]
             n = int(selected.sum())
-            for name in REGION_ARRAYS:
+            for name in REGIONS:
                 if name == "pair_index":
                     maps[name][row:row + n] = pair_index
                 else:
-                    maps[name][row:row + n] = arrays[name][selected].astype(layout[name][0], copy=False)
+                    maps[name][row:row + n] = arrays[name][selected].astype(dtypes[name], copy=False)
             n_target = pair["n_target_regions"]
             images = _write_pair_images(out, store, index, pair, pair_index)
             lines.append(_pair_line(pair, pair_index, row, n_target, n, images))
@@ -68,15 +62,21 @@ def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
         array.flush()
         del array
     maps.clear()
-    for name in layout:
-        (regions_dir / f"{name}.npy.tmp").replace(regions_dir / f"{name}.npy")
-    write_jsonl_atomic(out / "pairs.jsonl", lines)
+    for array in REGIONS.values():
+        _assembling(out, array.file).replace(out / array.file)
+    write_jsonl_atomic(out / PAIRS, lines)
     return lines, rejects
 
 
+def _assembling(out: Path, relative: str) -> Path:
+    """Where a region array is filled before it takes its name (a resumed build removes it: ``outdir``)."""
+    return out / f"{relative}.tmp"
+
+
 def _open_region_array(path: Path, dtype, shape: tuple) -> np.memmap:
-    """A writable .npy memmap whose blocks are allocated up front: a full disk is then an OSError here, not a
-    SIGBUS later when a page of the map is written."""
+    """A writable .npy memmap (its folder made) whose blocks are allocated up front: a full disk is then an OSError
+    here, not a SIGBUS later when a page of the map is written."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     array = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
     with open(path, "r+b") as f:
         try:
@@ -88,18 +88,17 @@ def _open_region_array(path: Path, dtype, shape: tuple) -> np.memmap:
 
 def _write_pair_images(out: Path, store: ChunkStore, chunk: int, pair: dict, pair_index: int) -> dict:
     source = Path(pair["target_source"])
-    target_name = f"images/{pair_index:06d}-target{source.suffix.lower()}"
-    destination_name = f"images/{pair_index:06d}-destination.png"
-    write_bytes_atomic(out / target_name, source.read_bytes())
-    write_bytes_atomic(out / destination_name, store.destination(chunk, pair["slot"]))
-    return {"target": target_name, "destination": destination_name}
+    images = image_files(pair_index, source.suffix.lower())
+    write_bytes_atomic(out / images["target"], source.read_bytes())
+    write_bytes_atomic(out / images["destination"], store.destination(chunk, pair["slot"]))
+    return images
+
+
+ASSEMBLED_FIELDS = ("pair_index", "target_regions", "destination_regions", "images")  # the rest: from the chunk
 
 
 def _pair_line(pair: dict, pair_index: int, row: int, n_target: int, n: int, images: dict) -> dict:
-    keep = ("episode", "alfred_split", "scene", "object_type", "receptacle_type", "target_image",
-            "destination_image", "target_box", "destination_box", "mask_method", "mask_confidence", "mask_uncertain",
-            "instructions")
-    line = {name: pair[name] for name in keep}
+    line = {name: pair[name] for name in PAIR_FIELDS if name not in ASSEMBLED_FIELDS}
     line.update(pair_index=pair_index, target_regions=[row, row + n_target],
                 destination_regions=[row + n_target, row + n], images=images)
     return line
@@ -125,12 +124,12 @@ def pair_candidates(pairs: Sequence[dict], iou: np.ndarray) -> list[PairCandidat
 
 def write_samples(out: Path, result) -> None:
     for split, samples in result.samples.items():
-        write_jsonl_atomic(out / "samples" / f"{split}.jsonl", (vars(s) for s in samples))
+        write_jsonl_atomic(out / samples_file(split), (vars(s) for s in samples))
 
 
 def split_and_sample(out: Path, pairs: list[dict], recipe: dict):
     """The splits and their samples (``make_splits``) of the assembled pairs, written to samples/."""
-    iou = np.load(out / "regions" / "iou.npy", mmap_mode="r")
+    iou = np.load(out / REGIONS["iou"].file, mmap_mode="r")
     result = make_splits(pair_candidates(pairs, iou), SplitConfig.from_recipe(recipe["split"]),
                          SampleConfig.from_recipe(recipe["samples"]), int(recipe["seed"]))
     write_samples(out, result)
@@ -139,7 +138,7 @@ def split_and_sample(out: Path, pairs: list[dict], recipe: dict):
 
 def recall(out: Path, pairs: list[dict], recipe: dict) -> dict:
     """Share of pairs whose ground truth has a region at IoU >= positive_iou, per frame: it bounds the samples."""
-    iou = np.load(out / "regions" / "iou.npy", mmap_mode="r")
+    iou = np.load(out / REGIONS["iou"].file, mmap_mode="r")
     threshold = float(recipe["samples"]["positive_iou"])
     hits = {"target": 0, "destination": 0}
     for line in pairs:
@@ -160,10 +159,6 @@ def source_fingerprint(scans: Sequence[EpisodeScan]) -> str:
 def write_manifest(out: Path, recipe: dict, limit: int | None, key: dict, source: dict, result, recall: dict,
                    detector: dict) -> None:
     """manifest.json, written last: its presence marks a finished build."""
-    relative = ["pairs.jsonl", "rejects.jsonl"]
-    relative += [f"samples/{split}.jsonl" for split in result.samples]
-    relative += [f"regions/{name}.npy" for name in REGION_ARRAYS]
-    relative += sorted(p.relative_to(out).as_posix() for p in (out / "images").iterdir())
     manifest = {
         "name": recipe["name"],
         "version": recipe["version"],
@@ -180,6 +175,6 @@ def write_manifest(out: Path, recipe: dict, limit: int | None, key: dict, source
         "recall_at_positive_iou": recall,
         "build_key": key,
         "environment": build_environment(str(detector["device"])),
-        "files": file_checksums(out, relative),
+        "files": file_checksums(out, output_files(out)),
     }
-    write_json_atomic(out / "manifest.json", manifest)
+    write_json_atomic(out / MANIFEST, manifest)

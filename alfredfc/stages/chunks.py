@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from alfredfc.dataset.format import REGIONS, WORK
 from alfredfc.dataset.io import file_checksums, sha256_file, to_json, write_bytes_atomic, write_json_atomic
-from alfredfc.stages.outdir import WORK, BuildError
+from alfredfc.stages.outdir import BuildError
 
 CHUNK_PAIRS = 16  # pairs per resumable unit of work
 DETECTOR = "detector.json"
 SHARD_MARKER = "shard.json"  # written when all of a shard's chunks are done
-EMPTY_SHAPES = {"features": (0, 1024), "boxes": (0, 4), "geometry": (0, 7)}  # of a chunk without pairs; else (0,)
 
 
 def partition(items: Sequence) -> list[Sequence]:
@@ -63,8 +63,7 @@ class ChunkStore:
 
     def write(self, index: int, arrays: dict[str, list[np.ndarray]], entries: list[dict]) -> None:
         """The chunk's region rows (per array, the parts to concatenate) and entries; the entries last."""
-        stacked = {name: (np.concatenate(parts) if parts else np.zeros(EMPTY_SHAPES.get(name, (0,)), np.float32))
-                   for name, parts in arrays.items()}
+        stacked = {name: np.concatenate(parts) if parts else _empty(name) for name, parts in arrays.items()}
         buffer = io.BytesIO()
         np.savez(buffer, **stacked)
         write_bytes_atomic(self._arrays_path(index), buffer.getvalue())
@@ -144,6 +143,11 @@ class ChunkStore:
     @property
     def marker(self) -> Path:
         return self.work / SHARD_MARKER
+
+
+def _empty(name: str) -> np.ndarray:
+    """A region array of a chunk without pairs (never read: no pair selects a row of it)."""
+    return np.zeros((0, *REGIONS[name].shape) if name in REGIONS else (0,), np.float32)
 
 
 def _link_atomic(source: Path, target: Path) -> None:

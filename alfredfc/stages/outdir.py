@@ -15,10 +15,8 @@ import shutil
 from contextlib import contextmanager
 from pathlib import Path
 
-from alfredfc.dataset.io import read_manifest, write_json_atomic
-
-WORK = ".work"  # the unfinished work of a build: chunks (alfredfc.stages.chunks) and build.json
-OUTPUT_ENTRIES = ("manifest.json", "pairs.jsonl", "rejects.jsonl", "samples", "regions", "images", WORK)
+from alfredfc.dataset.format import ENTRIES, WORK, read_manifest
+from alfredfc.dataset.io import write_json_atomic
 
 
 class BuildError(RuntimeError):
@@ -93,7 +91,7 @@ def prepare_out(out: Path, key: dict, force: bool) -> None:
         if not force:
             raise BuildError(f"{out}: not empty and not an unfinished build of this recipe and root; "
                              "choose another --out or pass --force to replace the alfredfc output in it")
-        for entry in OUTPUT_ENTRIES:
+        for entry in ENTRIES:
             path = out / entry
             if path.is_dir():
                 shutil.rmtree(path)

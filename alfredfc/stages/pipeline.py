@@ -30,7 +30,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from alfredfc.alfred.walk import walk_episodes
-from alfredfc.dataset.io import read_jsonl, read_manifest, write_json_atomic, write_jsonl_atomic
+from alfredfc.dataset.format import FORMAT_VERSION, PAIRS, REJECTS, read_manifest
+from alfredfc.dataset.io import read_jsonl, write_json_atomic, write_jsonl_atomic
 from alfredfc.stages import assemble
 from alfredfc.stages.chunks import ChunkStore, partition
 from alfredfc.stages.extract import check_mask_recipe
@@ -173,7 +174,7 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
     missed = coverage_problems(source["episodes"], pairs, rejects)
     if missed:
         raise BuildError(f"{out}: internal error, refusing to finish a build that would hide an episode: {missed[0]}")
-    write_jsonl_atomic(out / "rejects.jsonl", rejects)
+    write_jsonl_atomic(out / REJECTS, rejects)
     recall = assemble.recall(out, pairs, recipe)
     check_strict(request.strict, rejects)
     assemble.write_manifest(out, recipe, request.limit, key, source, result, recall, store.detector())
@@ -186,12 +187,12 @@ def build_key(request: BuildRequest) -> dict:
     """What makes two builds the same build: the recipe, the root, the limit and whether links are followed."""
     return {"recipe": request.recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
             "limit": request.limit, "follow_symlinks": request.follow_symlinks,
-            "format_version": assemble.FORMAT_VERSION}
+            "format_version": FORMAT_VERSION}
 
 
 def summary_from_manifest(out: Path) -> BuildSummary:
     manifest = read_manifest(out)
-    rejects = Counter(r["reason"] for r in read_jsonl(out / "rejects.jsonl"))
-    pairs = read_jsonl(out / "pairs.jsonl")
+    rejects = Counter(r["reason"] for r in read_jsonl(out / REJECTS))
+    pairs = read_jsonl(out / PAIRS)
     return BuildSummary(out, len(pairs), rejects, manifest["counts"], manifest["shortfalls"],
                         manifest["recall_at_positive_iou"], masks=confidence_summary(pairs))

@@ -14,11 +14,10 @@ import numpy as np
 from alfredfc.alfred.frames import frame_path
 from alfredfc.alfred.walk import EpisodeScan
 from alfredfc.boxes import box_iou
+from alfredfc.dataset.format import FRAMES, REGIONS
 from alfredfc.stages.chunks import ChunkStore
 from alfredfc.stages.extract import ExtractedPair, extract_or_reject
 
-REGION_ARRAYS = ("features", "boxes", "geometry", "scores", "classes", "pair_index", "frame", "iou")
-TARGET_FRAME, DESTINATION_FRAME = 0, 1
 
 
 def load_detector(recipe: dict):
@@ -49,13 +48,14 @@ def make_chunk(store: ChunkStore, index: int, scans: Sequence[EpisodeScan], dete
         regions = detector.detect(frames) if frames else []
     seconds["detect"] += time.perf_counter() - started
 
-    arrays = {name: [] for name in REGION_ARRAYS if name != "pair_index"}
+    arrays = {name: [] for name in REGIONS if name != "pair_index"}  # pair_index: set when assembled
     arrays["slot"] = []
     for slot, pair in enumerate(extracted):
         scan = pair.scan
         target_regions, destination_regions = regions[2 * slot], regions[2 * slot + 1]
-        for frame, frame_regions, truth in ((TARGET_FRAME, target_regions, scan.pair.target_box),
-                                            (DESTINATION_FRAME, destination_regions, scan.pair.destination_box)):
+        for frame, frame_regions, truth in ((FRAMES.index("target"), target_regions, scan.pair.target_box),
+                                            (FRAMES.index("destination"), destination_regions,
+                                             scan.pair.destination_box)):
             n = len(frame_regions.boxes)
             arrays["features"].append(frame_regions.features)
             arrays["boxes"].append(frame_regions.boxes)

@@ -16,8 +16,9 @@ from collections.abc import Sequence
 from datetime import timedelta
 from pathlib import Path
 
+from alfredfc.dataset.format import WORK
 from alfredfc.stages.chunks import SHARD_MARKER, ChunkStore
-from alfredfc.stages.outdir import WORK, BuildError, claimed, finished_build_matches, prepare_out
+from alfredfc.stages.outdir import BuildError, claimed, finished_build_matches, prepare_out
 from alfredfc.stages.pipeline import (
     BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key, finish_build, summary_from_manifest,
 )

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from alfredfc.dataset.format import SPLITS
 from alfredfc.stages.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
 from alfredfc.recipe import section_values
 
-SPLITS = ("train", "val", "test")
 GROUP_BY = ("episode", "scene")
 
 
