@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from alfredfc.dataset.format import MANIFEST, PAIR_FIELDS, PAIRS, REGIONS, REJECTS, SAMPLE_FIELDS, SPLITS
+from alfredfc.dataset.format import MANIFEST, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS, SAMPLE_FIELDS, SPLITS
 from alfredfc.dataset.io import DatasetError, read_jsonl
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -20,7 +20,9 @@ def _table_row(path: str) -> str:
 
 
 def test_the_readme_documents_every_file_field_and_array():
-    assert _table_row(MANIFEST) and _table_row(REJECTS)
+    assert _table_row(REJECTS)
+    manifest = _table_row(MANIFEST)
+    assert [key for key in MANIFEST_KEYS if f"`{key}`" not in manifest] == []
     pairs = _table_row(PAIRS)
     assert [name for name in PAIR_FIELDS if f"`{name}`" not in pairs] == []
     samples = _table_row("samples/{" + ",".join(SPLITS) + "}.jsonl")

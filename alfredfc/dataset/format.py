@@ -31,6 +31,8 @@ REJECTS = "rejects.jsonl"
 WORK = ".work"  # a build's unfinished work (alfredfc.stages.outdir, .chunks): never part of a dataset
 ENTRIES = (MANIFEST, PAIRS, REJECTS, "samples", "regions", "images", WORK)  # everything a build puts in OUT
 
+MANIFEST_KEYS = ("name", "version", "format_version", "created_by", "recipe", "seed", "source", "detector",
+                 "counts", "shortfalls", "files")  # every manifest has them (a build's has more: the README's)
 PAIR_FIELDS = {"pair_index": int, "episode": str, "alfred_split": str, "scene": int, "object_type": str,
                "receptacle_type": str, "target_image": str, "destination_image": str, "target_box": list,
                "destination_box": list, "mask_method": str, "mask_confidence": float,

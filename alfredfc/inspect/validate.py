@@ -19,13 +19,12 @@ from alfredfc.boxes import box_iou
 from alfredfc.stages.label import region_labels
 from alfredfc.stages.extract import UNCERTAIN_POLICIES
 from alfredfc.stages.samples import NEGATIVE_KINDS, SampleConfig, sample_id, sample_labels
-from alfredfc.dataset.format import (FEATURE_DTYPES, FRAMES, PAIR_FIELDS, PAIRS, REGIONS, REJECTS, SAMPLE_FIELDS,
-                                     SPLITS, load_region_array, read_manifest, samples_file, signed_files)
+from alfredfc.dataset.format import (FEATURE_DTYPES, FRAMES, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS,
+                                     SAMPLE_FIELDS, SPLITS, load_region_array, read_manifest, samples_file,
+                                     signed_files)
 from alfredfc.dataset.io import DatasetError, file_checksums, read_jsonl
 from alfredfc.environment import version_differences
 
-MANIFEST_KEYS = ("name", "version", "format_version", "created_by", "recipe", "seed", "source", "detector",
-                 "counts", "shortfalls", "files")
 IOU_TOLERANCE = 1e-4
 CHUNK_ROWS = 65536
 
