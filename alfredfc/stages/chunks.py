@@ -29,6 +29,7 @@ from alfredfc.stages.outdir import BuildError
 CHUNK_PAIRS = 16  # pairs per resumable unit of work
 DETECTOR = "detector.json"
 SHARD_MARKER = "shard.json"  # written when all of a shard's chunks are done
+MARKER_KEYS = ("build_key", "shard", "chunks", "source", "scan_rejects", "files")
 
 
 def partition(items: Sequence) -> list[Sequence]:
@@ -140,9 +141,26 @@ class ChunkStore:
     def detector(self) -> dict:
         return json.loads((self.work / DETECTOR).read_text(encoding="utf-8"))
 
-    @property
-    def marker(self) -> Path:
-        return self.work / SHARD_MARKER
+    def write_marker(self, marker: dict) -> None:
+        """The shard marker: ``MARKER_KEYS``, ``files`` being the ``signatures`` of the shard's chunks."""
+        write_json_atomic(self.work / SHARD_MARKER, marker)
+
+    def read_marker(self) -> dict:
+        path = self.work / SHARD_MARKER
+        if not path.is_file():
+            raise BuildError(f"{self.work.parent}: not a finished shard build (no {WORK}/{SHARD_MARKER}); rerun its "
+                             "`alfredfc build --num-shards N --shard-index I` command to finish it")
+        try:
+            marker = json.loads(path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise BuildError(f"{path}: not a shard marker ({error})") from error
+        missing = [k for k in MARKER_KEYS if not isinstance(marker, dict) or k not in marker]
+        if missing:
+            raise BuildError(f"{path}: not a shard marker (no {', '.join(missing)})")
+        if not isinstance(marker["files"], dict):
+            raise BuildError(f"{path}: lists no chunk checksums (made by an older alfredfc); delete it and rerun "
+                             "that shard's build command")
+        return marker
 
 
 def _empty(name: str) -> np.ndarray:

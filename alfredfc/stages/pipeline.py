@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.format import FORMAT_VERSION, PAIRS, REJECTS, read_manifest
-from alfredfc.dataset.io import read_jsonl, write_json_atomic, write_jsonl_atomic
+from alfredfc.dataset.io import read_jsonl, write_jsonl_atomic
 from alfredfc.stages import assemble
 from alfredfc.stages.chunks import ChunkStore, partition
 from alfredfc.stages.extract import check_mask_recipe
@@ -147,9 +147,8 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
         for index in tqdm(todo, desc="extract+detect", unit="chunk", disable=not request.progress):
             make_chunk(store, index, chunks[index], detector, recipe, seconds, pool)
     if shard is not None:
-        write_json_atomic(store.marker, {"build_key": key, "shard": [shard.index, shard.count],
-                                         "chunks": len(chunks), "source": source, "scan_rejects": rejects,
-                                         "files": store.signatures(owned)})
+        store.write_marker({"build_key": key, "shard": [shard.index, shard.count], "chunks": len(chunks),
+                            "source": source, "scan_rejects": rejects, "files": store.signatures(owned)})
         return ShardSummary(out, shard, len(owned), len(chunks), seconds, len(owned) - len(todo))
     return finish_build(request, key, len(chunks), source, rejects, seconds, len(chunks) - len(todo))
 

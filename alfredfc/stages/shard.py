@@ -10,21 +10,19 @@ OUT/.work/shards/ (OUT on a filesystem all nodes see), and rank 0 merges.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Sequence
 from datetime import timedelta
 from pathlib import Path
 
 from alfredfc.dataset.format import WORK
-from alfredfc.stages.chunks import SHARD_MARKER, ChunkStore
+from alfredfc.stages.chunks import ChunkStore
 from alfredfc.stages.outdir import BuildError, claimed, finished_build_matches, prepare_out
 from alfredfc.stages.pipeline import (
     BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key, finish_build, summary_from_manifest,
 )
 from alfredfc.torchrun import torchrun_ranks
 
-MARKER_KEYS = ("build_key", "shard", "chunks", "source", "scan_rejects", "files")
 # detector.json entries that may differ between shards without changing their regions
 RUN_ONLY_DETECTOR_KEYS = ("torch_threads",)
 # the ranks wait at a barrier while the slowest shard detects: torch's default 30 minutes would end a large build
@@ -38,7 +36,7 @@ def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, str
     shard_dirs = [Path(d) for d in shard_dirs]
     if any(out.resolve() == d.resolve() for d in shard_dirs):
         raise BuildError(f"{out}: is one of the shards; merge into another folder")
-    markers = [_read_marker(d) for d in shard_dirs]
+    markers = [ChunkStore.of(d).read_marker() for d in shard_dirs]
     key = _check_shards(shard_dirs, markers)
     request = BuildRequest(alfred_root=Path(key["alfred_root"]), out=out, recipe=key["recipe"], limit=key["limit"],
                            force=force, strict=strict, progress=progress, follow_symlinks=key["follow_symlinks"])
@@ -62,21 +60,6 @@ def _shard_chunks(marker: dict) -> range:
     return range(index, marker["chunks"], count)
 
 
-def _read_marker(shard_dir: Path) -> dict:
-    path = ChunkStore.of(shard_dir).marker
-    if not path.is_file():
-        raise BuildError(f"{shard_dir}: not a finished shard build (no {WORK}/{SHARD_MARKER}); rerun its "
-                         "`alfredfc build --num-shards N --shard-index I` command to finish it")
-    try:
-        marker = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise BuildError(f"{path}: not a shard marker ({error})") from error
-    missing = [k for k in MARKER_KEYS if not isinstance(marker, dict) or k not in marker]
-    if missing:
-        raise BuildError(f"{path}: not a shard marker (no {', '.join(missing)})")
-    return marker
-
-
 def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
     """The common build key of the shards; a BuildError when they are not all the shards of one build."""
     key = markers[0]["build_key"]
@@ -98,9 +81,6 @@ def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
         if missing:
             raise BuildError(f"{shard_dir}: chunk {missing[0]} of shard {marker['shard'][0]} is missing; rerun "
                              "that shard's build command")
-        if not isinstance(marker.get("files"), dict):
-            raise BuildError(f"{store.marker}: lists no chunk checksums (made by an older alfredfc); delete it "
-                             "and rerun that shard's build command")
         store.check_signatures(marker["files"], _shard_chunks(marker))
     return key
 
