@@ -35,18 +35,21 @@ from alfredfc.metrics import (CONFUSION_COLUMNS, SIGNIFICANCE_TEST, Prediction, 
 from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters
 from alfredfc.model.tokenizer import encode, load_tokenizer, prepare_vocabulary, sha256_of
 from alfredfc.paths import RECIPES_DIR
-from alfredfc.recipe import apply_overrides, load_recipe, parse_value
+from alfredfc.recipe import parse_value, recipe_dict
+from alfredfc.recipe.flags import RecipeFlag, add_recipe_arguments, recipe_from_args
+from alfredfc.recipe.train import TrainRecipe
 from alfredfc.torchrun import Ranks, torchrun_ranks
 
 DEFAULT_TRAIN_RECIPE = RECIPES_DIR / "shefu.toml"
 PAPER_SEEDS = 5  # "the mean and standard deviation of the accuracy over five experimental runs"
-# CLI flag -> recipe key it overrides
-FLAG_KEYS = {
-    "hidden": "model.hidden", "layers": "model.layers", "heads": "model.heads", "dropout": "model.dropout",
-    "context_regions": "model.context_regions", "max_tokens": "model.max_tokens", "context": "model.context",
-    "steps": "train.steps", "eval_every": "train.eval_every", "batch_size": "train.batch_size", "lr": "train.lr",
-    "vocab": "tokenizer.vocab", "vocab_size": "tokenizer.vocab_size",
-}
+# the flags that override one recipe key each; their values are TOML (--lr 1e-4), --vocab and --context strings
+RECIPE_FLAGS = tuple(RecipeFlag(flag, key, {"type": str if flag in ("--vocab", "--context") else parse_value})
+                     for flag, key in (
+    ("--hidden", "model.hidden"), ("--layers", "model.layers"), ("--heads", "model.heads"),
+    ("--dropout", "model.dropout"), ("--context-regions", "model.context_regions"),
+    ("--max-tokens", "model.max_tokens"), ("--context", "model.context"), ("--steps", "train.steps"),
+    ("--eval-every", "train.eval_every"), ("--batch-size", "train.batch_size"), ("--lr", "train.lr"),
+    ("--vocab", "tokenizer.vocab"), ("--vocab-size", "tokenizer.vocab_size")))
 
 
 @dataclass(frozen=True)
@@ -72,29 +75,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=PAPER_SEEDS,
                         help=f"number of seeds (seed, seed+1, ...); default {PAPER_SEEDS}, the paper's five runs; "
                              "--seeds 1 for a quick look")
-    parser.add_argument("--recipe", type=Path, default=DEFAULT_TRAIN_RECIPE)
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override any recipe key (TOML value)")
-    for flag, key in FLAG_KEYS.items():
-        parser.add_argument(f"--{flag.replace('_', '-')}", dest=flag, default=None,
-                            help=f"overrides {key}")
+    add_recipe_arguments(parser, DEFAULT_TRAIN_RECIPE, RECIPE_FLAGS)
     parser.add_argument("--shuffle-labels", action="store_true", help="label-shuffled control run")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="AMP (bfloat16) on cuda")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-
-
-def effective_recipe(args: argparse.Namespace) -> dict:
-    overrides = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set {item!r}: expected SECTION.KEY=VALUE")
-        overrides[key] = parse_value(value)
-    for flag, key in FLAG_KEYS.items():
-        value = getattr(args, flag)
-        if value is not None:
-            overrides[key] = value if flag in ("vocab", "context") else parse_value(value)
-    return apply_overrides(load_recipe(args.recipe), overrides)
 
 
 def make_tokenize(tokenizer):
@@ -424,7 +408,7 @@ def run(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         raise RuntimeError("--device cuda: no CUDA device is available")
-    recipe = effective_recipe(args)
+    recipe = recipe_dict(recipe_from_args(args, TrainRecipe, RECIPE_FLAGS))
     run_dir = args.run_dir or Path("runs") / args.model
     ranks, device = init_torchrun(args.device)
     try:

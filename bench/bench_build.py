@@ -23,13 +23,14 @@ import torch
 from alfredfc.stages.pipeline import BuildRequest, build
 from alfredfc.paths import DEFAULT_RECIPE
 from alfredfc.recipe import apply_overrides, load_recipe
+from alfredfc.recipe.build import BuildRecipe
 from alfredfc.synth import generate_root
 
 work, episodes, min_size, threads = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 backbone = sys.argv[5]
 torch.set_num_threads(threads)
 generate_root(work / "alfred", episodes=episodes, seed=11)
-recipe = apply_overrides(load_recipe(DEFAULT_RECIPE), {
+recipe = apply_overrides(load_recipe(DEFAULT_RECIPE, BuildRecipe), {
     "detector.random_init": True, "detector.min_size": min_size, "detector.max_size": max(min_size, 500),
     "detector.backbone": backbone,
 })

@@ -30,6 +30,7 @@ from alfredfc.alfred.walk import walk_episodes
 from alfredfc.stages.mask import estimate_mask, load_mask_inputs, replay_mask
 from alfredfc.paths import DEFAULT_RECIPE
 from alfredfc.recipe import load_recipe
+from alfredfc.recipe.build import BuildRecipe
 from alfredfc.synth import generate_root
 
 REAL_PIXELS = Path(__file__).resolve().parents[2] / "shared" / "alfred-real-pixels"
@@ -113,7 +114,7 @@ def main() -> None:
     parser.add_argument("--root", type=Path, help="use this synthetic root (with replay masks) instead of a new one")
     parser.add_argument("--real", type=Path, default=REAL_PIXELS, help="the real frames (default: %(default)s)")
     parser.add_argument("--min-confidence", type=float,
-                        default=float(load_recipe(DEFAULT_RECIPE)["mask"]["min_confidence"]))
+                        default=float(load_recipe(DEFAULT_RECIPE, BuildRecipe).mask.min_confidence))
     args = parser.parse_args()
     summaries, means = [], {}
     if args.real.is_dir():

@@ -14,6 +14,7 @@ from torch.nn import functional as F
 
 from alfredfc.boxes import box_geometry
 from alfredfc.detector.model import DetectorConfig, FrameRegions, inference_backbone, load_detector
+from alfredfc.recipe import RecipeError, parse_section, recipe_dict
 from alfredfc.detector.weights import (
     DetectorWeightsError,
     coco_class_names,
@@ -204,24 +205,27 @@ def test_class_names_file_must_start_with_background(tmp_path):
 
 def test_config_recipe_round_trip_and_strict_keys():
     config = dataclasses.replace(CONFIG, random_init=False, weights=None, classes=None)
-    recipe = config.to_recipe()
-    assert recipe["weights"] == "" and DetectorConfig.from_recipe(recipe) == config
-    with pytest.raises(ValueError, match="unknown keys \\['threads'\\]"):
-        DetectorConfig.from_recipe({**recipe, "threads": 2})
+    recipe = recipe_dict(config)
+    assert recipe["weights"] == "" and parse_section(DetectorConfig, recipe, "[detector]") == config
+    with pytest.raises(RecipeError, match="unknown key\\(s\\) \\['threads'\\]"):
+        parse_section(DetectorConfig, {**recipe, "threads": 2}, "[detector]")
+    with pytest.raises(RecipeError, match="min_size must be an integer, got '300'"):
+        parse_section(DetectorConfig, {**recipe, "min_size": "300"}, "[detector]")
     with pytest.raises(ValueError, match="max_regions"):
         dataclasses.replace(config, max_regions=0)
 
 
 def test_amp_key_round_trips_and_is_refused_where_autocast_has_no_dtype():
-    recipe = dataclasses.replace(CONFIG, random_init=False, device="cuda", amp=True).to_recipe()
-    assert recipe["amp"] is True and DetectorConfig.from_recipe(recipe).amp is True
-    assert DetectorConfig.from_recipe({**recipe, "device": "cpu"}).amp is True
-    with pytest.raises(ValueError, match="amp runs on \\['cpu', 'cuda'\\] devices, got device 'meta'"):
-        DetectorConfig.from_recipe({**recipe, "device": "meta"})
+    recipe = recipe_dict(dataclasses.replace(CONFIG, random_init=False, device="cuda", amp=True))
+    assert recipe["amp"] is True and parse_section(DetectorConfig, recipe, "[detector]").amp is True
+    assert parse_section(DetectorConfig, {**recipe, "device": "cpu"}, "[detector]").amp is True
+    with pytest.raises(RecipeError, match="amp runs on \\['cpu', 'cuda'\\] devices, got device 'meta'"):
+        parse_section(DetectorConfig, {**recipe, "device": "meta"}, "[detector]")
     with pytest.raises(ValueError, match="amp must be true or false"):
         dataclasses.replace(CONFIG, amp="yes")
-    with pytest.raises(ValueError, match="missing keys \\['amp'\\]"):
-        DetectorConfig.from_recipe({k: v for k, v in recipe.items() if k != "amp"})
+    with pytest.raises(RecipeError, match="amp must be true or false, got 'yes'"):
+        parse_section(DetectorConfig, {**recipe, "amp": "yes"}, "[detector]")
+    assert parse_section(DetectorConfig, {k: v for k, v in recipe.items() if k != "amp"}, "[detector]").amp is False
     assert load_detector(CONFIG).describe()["amp"] == "off"
 
 

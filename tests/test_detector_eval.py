@@ -60,8 +60,9 @@ def test_eval_cli_counts_every_pair_and_writes_the_figures(synth_root, tmp_path,
     from alfredfc.detector.train import TrainRequest, train_detector
     from alfredfc.paths import RECIPES_DIR
     from alfredfc.recipe import apply_overrides, load_recipe
+    from alfredfc.recipe.detector import DetectorTrainRecipe
 
-    recipe = apply_overrides(load_recipe(RECIPES_DIR / "detector-demo.toml"), {
+    recipe = apply_overrides(load_recipe(RECIPES_DIR / "detector-demo.toml", DetectorTrainRecipe), {
         "model.min_size": 96, "model.max_size": 96, "train.iterations": 1, "train.batch_size": 1,
         "train.box_batch_size_per_image": 32, "train.rpn_post_nms_top_n_train": 100, "data.frame_stride": 1000,
         "data.alfred_splits": ["valid_unseen"]})

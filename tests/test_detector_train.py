@@ -21,6 +21,7 @@ from alfredfc.detector import train as train_module
 from alfredfc.detector.train import TrainRequest, class_names, train_detector
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe import apply_overrides, load_recipe
+from alfredfc.recipe.detector import DetectorTrainRecipe
 from alfredfc.synth import generate_root
 from conftest import build_args
 
@@ -31,8 +32,8 @@ TINY = {"model.min_size": 96, "model.max_size": 96, "train.box_batch_size_per_im
         "train.learning_rate": 0.001, "data.frame_stride": 1000}
 
 
-def tiny_recipe(**overrides) -> dict:
-    return apply_overrides(load_recipe(RECIPES_DIR / "detector-demo.toml"), {**TINY, **overrides})
+def tiny_recipe(**overrides) -> DetectorTrainRecipe:
+    return apply_overrides(load_recipe(RECIPES_DIR / "detector-demo.toml", DetectorTrainRecipe), {**TINY, **overrides})
 
 
 # The trained fixture: its frame 0 and the pair's two frames, 160 px (the target stays 28x23 px), 80 steps.

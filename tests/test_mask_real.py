@@ -20,6 +20,7 @@ from alfredfc.dataset.io import read_jsonl
 from alfredfc.cli import main
 from alfredfc.paths import DEFAULT_RECIPE, RECIPES_DIR
 from alfredfc.recipe import load_recipe
+from alfredfc.recipe.build import BuildRecipe
 
 pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out
 
@@ -42,7 +43,7 @@ def _bench():
     return module
 
 
-MIN_CONFIDENCE = load_recipe(DEFAULT_RECIPE)["mask"]["min_confidence"]
+MIN_CONFIDENCE = load_recipe(DEFAULT_RECIPE, BuildRecipe).mask.min_confidence
 
 
 def _by_placement(rows: list[dict]) -> dict[str, dict]:

@@ -5,6 +5,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from alfredfc.recipe import parse_section
 from alfredfc.stages.samples import PairCandidates, SampleConfig, make_samples, sample_capacity
 
 OBJECT_TYPES = ("Apple", "Mug", "Book", "CellPhone", "Pencil", "Vase")
@@ -164,11 +165,12 @@ def test_pairs_without_positive_regions_make_nothing():
 
 
 def test_config_from_recipe_and_validation():
-    config = SampleConfig.from_recipe({"positive_iou": 0.75, "negative_kinds": {"region": 1, "both": 1}})
+    config = parse_section(SampleConfig, {"positive_iou": 0.75, "negative_kinds": {"region": 1, "both": 1}},
+                           "[samples]")
     assert config.positive_iou == 0.75 and config.negative_kinds == {"region": 1.0, "both": 1.0}
     assert config.negative_iou == 0.3 and config.balance_ratio == 1.0
     with pytest.raises(ValueError, match="unknown key"):
-        SampleConfig.from_recipe({"positive": 0.7})
+        parse_section(SampleConfig, {"positive": 0.7}, "[samples]")
     with pytest.raises(ValueError, match="negative_kinds"):
         SampleConfig(negative_kinds={"caption": 1.0})
     with pytest.raises(ValueError, match="negative_iou"):

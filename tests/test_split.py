@@ -5,6 +5,7 @@ from collections import Counter
 import pytest
 from test_samples import make_pool
 
+from alfredfc.recipe import parse_section
 from alfredfc.stages.samples import SampleConfig, sample_capacity
 from alfredfc.stages.split import SplitConfig, make_splits
 
@@ -100,13 +101,13 @@ def test_unlisted_sources_are_excluded():
 
 
 def test_config_from_recipe():
-    config = SplitConfig.from_recipe({"sizes": {"train": 10, "val": 2, "test": 3}, "group_by": "scene",
-                                      "test_sources": ["valid_unseen"]})
+    config = parse_section(SplitConfig, {"sizes": {"train": 10, "val": 2, "test": 3}, "group_by": "scene",
+                                         "test_sources": ["valid_unseen"]}, "[split]")
     assert config.sizes == {"train": 10, "val": 2, "test": 3} and config.test_sources == ("valid_unseen",)
     assert config.train_sources == ("train",)
     assert SplitConfig().sizes == {"train": 4420, "val": 642, "test": 686}
     with pytest.raises(ValueError, match="unknown key"):
-        SplitConfig.from_recipe({"seed": 1})
+        parse_section(SplitConfig, {"seed": 1}, "[split]")
     with pytest.raises(ValueError, match="group_by"):
         SplitConfig(group_by="task")
     with pytest.raises(ValueError, match="both"):

@@ -9,6 +9,7 @@ import pytest
 from alfredfc.model.tokenizer import (BERT_VOCAB, BERT_VOCAB_PATH, BERT_VOCAB_SHA256, TRAIN_SPLIT_VOCAB, encode,
                                       load_tokenizer, prepare_vocabulary, sha256_of)
 from alfredfc.recipe import load_recipe
+from alfredfc.recipe.train import TrainRecipe
 from alfredfc.train import DEFAULT_TRAIN_RECIPE
 
 SHARED_VOCAB = Path(__file__).resolve().parents[2] / "shared" / "vocab" / "bert-base-uncased-vocab.txt"
@@ -21,7 +22,7 @@ def test_shipped_vocabulary_is_bert_base_uncased_with_its_notice():
     assert "Apache License, Version 2.0" in (BERT_VOCAB_PATH.parent / "LICENSE-BERT-VOCAB.txt").read_text()
     if SHARED_VOCAB.is_file():  # the copy in ../shared it was taken from
         assert BERT_VOCAB_PATH.read_bytes() == SHARED_VOCAB.read_bytes()
-    assert load_recipe(DEFAULT_TRAIN_RECIPE)["tokenizer"]["vocab"] == BERT_VOCAB
+    assert load_recipe(DEFAULT_TRAIN_RECIPE, TrainRecipe).tokenizer.vocab == BERT_VOCAB
 
 
 def test_bert_wordpiece_splits_unseen_words_into_pieces(tmp_path):

@@ -11,39 +11,31 @@ import sys
 from pathlib import Path
 
 from alfredfc.paths import DEFAULT_RECIPE
+from alfredfc.recipe.flags import RecipeFlag, add_recipe_arguments
 
-# flag dest -> recipe key it overrides
-RECIPE_FLAGS = {
-    "seed": "seed",
-    "detector": "regions.source",
-    "detector_weights": "detector.weights",
-    "detector_classes": "detector.classes",
-    "random_init_detector": "detector.random_init",
-    "device": "detector.device",
-    "min_size": "detector.min_size",
-    "batch_size": "detector.batch_size",
-    "mask_fill": "mask.fill",
-    "group_by": "split.group_by",
-}
+RECIPE_FLAGS = (
+    RecipeFlag("--seed", "seed", {"type": int, "help": "seed of sampling and splitting"}),
+    RecipeFlag("--detector", "regions.source", {
+        "choices": ("fasterrcnn_resnet50_fpn", "oracle"),
+        "help": "region source: the detector, or every object of the replay instance masks"}),
+    RecipeFlag("--detector-weights", "detector.weights", {"help": "torchvision Faster R-CNN state dict (.pth)"}),
+    RecipeFlag("--detector-classes", "detector.classes", {"help": "class names of those weights, one per line"}),
+    RecipeFlag("--random-init-detector", "detector.random_init", {
+        "action": "store_true", "default": None,
+        "help": "a seeded random detector (tests and demos only: its regions mean nothing)"}),
+    RecipeFlag("--device", "detector.device", {"help": "cpu or cuda"}),
+    RecipeFlag("--min-size", "detector.min_size", {"type": int, "help": "detector input size (shorter side, pixels)"}),
+    RecipeFlag("--batch-size", "detector.batch_size", {"type": int, "help": "frames per detector forward pass"}),
+    RecipeFlag("--mask-fill", "mask.fill", {"choices": ("zeros", "mean", "inpaint"),
+                                            "help": "what replaces the placed object"}),
+    RecipeFlag("--group-by", "split.group_by", {"choices": ("episode", "scene"),
+                                                "help": "what no two splits may share"}),
+)
 
 
-def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
-    """The recipe flags shared by ``build`` and ``demo``."""
-    parser.add_argument("--recipe", type=Path, default=DEFAULT_RECIPE, help="recipe TOML (default: %(default)s)")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                        help="override any recipe key (TOML value syntax); repeatable")
-    parser.add_argument("--seed", type=int, help="seed of sampling and splitting")
-    parser.add_argument("--detector", choices=("fasterrcnn_resnet50_fpn", "oracle"),
-                        help="region source: the detector, or every object of the replay instance masks")
-    parser.add_argument("--detector-weights", type=str, help="torchvision Faster R-CNN state dict (.pth)")
-    parser.add_argument("--detector-classes", type=str, help="class names of those weights, one per line")
-    parser.add_argument("--random-init-detector", action="store_true", default=None,
-                        help="a seeded random detector (tests and demos only: its regions mean nothing)")
-    parser.add_argument("--device", help="cpu or cuda")
-    parser.add_argument("--min-size", type=int, help="detector input size (shorter side, pixels)")
-    parser.add_argument("--batch-size", type=int, help="frames per detector forward pass")
-    parser.add_argument("--mask-fill", choices=("zeros", "mean", "inpaint"), help="what replaces the placed object")
-    parser.add_argument("--group-by", choices=("episode", "scene"), help="what no two splits may share")
+def add_build_options(parser: argparse.ArgumentParser) -> None:
+    """The recipe and run flags shared by ``build`` and ``demo``."""
+    add_recipe_arguments(parser, DEFAULT_RECIPE, RECIPE_FLAGS)
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--workers", type=int, default=1,
                         help="threads that decode and mask frames (default: %(default)s); the output is the same")
@@ -63,24 +55,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--distributed", action="store_true",
                         help="under torchrun: shard RANK of WORLD_SIZE per process (cuda:LOCAL_RANK with "
                              "--device cuda), rank 0 merges into --out")
-    add_recipe_arguments(parser)
-
-
-def effective_recipe(args: argparse.Namespace) -> dict:
-    from alfredfc.recipe import apply_overrides, load_recipe, parse_set_options
-
-    overrides = parse_set_options(args.set)
-    for dest, key in RECIPE_FLAGS.items():
-        value = getattr(args, dest, None)
-        if value is not None:
-            overrides[key] = value
-    return apply_overrides(load_recipe(args.recipe), overrides)
+    add_build_options(parser)
 
 
 def run_build(alfred_root: Path, args: argparse.Namespace):
     """Build and print the summary; returns the BuildSummary (the demo reuses this)."""
     import torch
 
+    from alfredfc.recipe.build import BuildRecipe
+    from alfredfc.recipe.flags import recipe_from_args
     from alfredfc.stages.outdir import BuildError
     from alfredfc.stages.pipeline import BuildRequest, ShardSummary, build
     from alfredfc.stages.shard import build_distributed
@@ -89,7 +72,8 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
         torch.set_num_threads(args.threads)
     if args.workers < 1:
         raise BuildError(f"--workers must be at least 1, got {args.workers}")
-    request = BuildRequest(alfred_root=alfred_root, out=args.out, recipe=effective_recipe(args),
+    recipe = recipe_from_args(args, BuildRecipe, RECIPE_FLAGS)
+    request = BuildRequest(alfred_root=alfred_root, out=args.out, recipe=recipe,
                            limit=args.limit, force=args.force, strict=args.strict, workers=args.workers,
                            follow_symlinks=getattr(args, "follow_symlinks", False),  # demo has no such flag
                            shard=requested_shard(args))

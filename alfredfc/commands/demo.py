@@ -6,11 +6,12 @@ OUT/detector/ after the first run."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
-from alfredfc.commands.build import add_recipe_arguments, run_build
+from alfredfc.commands.build import add_build_options, run_build
 from alfredfc.paths import RECIPES_DIR
 
 DETECTOR_SEED_OFFSET = 1000  # the detector's root never shares a seed (or an episode) with the demo's root
@@ -28,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="regions from a detector trained here (first run: minutes) instead of the oracle")
     parser.add_argument("--detector-recipe", type=Path, default=RECIPES_DIR / "detector-demo.toml",
                         help="recipe of that detector (default: %(default)s)")
-    add_recipe_arguments(parser)
+    add_build_options(parser)
     parser.set_defaults(recipe=RECIPES_DIR / "demo.toml")
 
 
@@ -60,7 +61,8 @@ def _trained_detector_settings(args: argparse.Namespace) -> list[str]:
     """Train (or find cached) the demo detector and return the build's --set options that use it."""
     from alfredfc.detector.evaluate import trained_detector_config
     from alfredfc.detector.train import TrainRequest, train_detector
-    from alfredfc.recipe import load_recipe
+    from alfredfc.recipe import load_recipe, recipe_dict
+    from alfredfc.recipe.detector import DetectorModelConfig, DetectorTrainRecipe
     from alfredfc.synth import generate_root
 
     root = args.out / "detector-alfred"
@@ -68,12 +70,11 @@ def _trained_detector_settings(args: argparse.Namespace) -> list[str]:
         seed = args.synth_seed + DETECTOR_SEED_OFFSET
         generate_root(root, episodes=args.episodes, seed=seed, replay_masks=True)
         print(f"synthetic ALFRED root for the detector: {root} ({args.episodes} episodes, seed {seed})")
-    recipe = load_recipe(args.detector_recipe)
+    recipe = load_recipe(args.detector_recipe, DetectorTrainRecipe)
     summary = train_detector(TrainRequest(root, args.out / "detector", recipe))
     print(f"demo detector: {summary.weights} ({summary.steps} steps, loss {summary.first_loss:.3f} -> "
           f"{summary.last_loss:.3f})")
-    stored = trained_detector_config(summary.weights, summary.classes).to_recipe()  # backbone and sizes too
+    stored = recipe_dict(trained_detector_config(summary.weights, summary.classes))  # its [model] too
+    keys = ("weights", "classes", *(field.name for field in dataclasses.fields(DetectorModelConfig)))
     return ["regions.source=fasterrcnn_resnet50_fpn", "detector.random_init=false",
-            *(f"detector.{key}={json.dumps(stored[key])}" for key in ("weights", "classes", "backbone", "min_size",
-                                                                        "max_size")),
-            *TRAINED_DETECTOR_BUILD]
+            *(f"detector.{key}={json.dumps(stored[key])}" for key in keys), *TRAINED_DETECTOR_BUILD]

@@ -9,11 +9,16 @@ import sys
 from pathlib import Path
 
 from alfredfc.paths import RECIPES_DIR
+from alfredfc.recipe.flags import RecipeFlag, add_recipe_arguments
 
 TRAIN_RECIPE = RECIPES_DIR / "detector.toml"
-# train flag dest -> recipe key it overrides
-TRAIN_FLAGS = {"splits": "data.alfred_splits", "device": "train.device", "iterations": "train.iterations",
-               "backbone": "model.backbone", "seed": "seed"}
+TRAIN_FLAGS = (
+    RecipeFlag("--splits", "data.alfred_splits", {"nargs": "+", "help": "ALFRED splits to train on"}),
+    RecipeFlag("--device", "train.device", {"help": "cpu or cuda"}),
+    RecipeFlag("--iterations", "train.iterations", {"type": int, "help": "training steps"}),
+    RecipeFlag("--backbone", "model.backbone", {"choices": ("resnet50", "resnet34", "resnet18")}),
+    RecipeFlag("--seed", "seed", {"type": int}),
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,14 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     train.add_argument("--alfred-root", type=Path, required=True, help="ALFRED root with replay instance masks")
     train.add_argument("--out", type=Path, required=True, help="output folder (weights, classes, recipe, log)")
     train.add_argument("--weights", type=Path, help="start weights (a FasterRCNN state dict); default: from scratch")
-    train.add_argument("--recipe", type=Path, default=TRAIN_RECIPE, help="training recipe (default: %(default)s)")
-    train.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                       help="override any recipe key (TOML value syntax); repeatable")
-    train.add_argument("--splits", nargs="+", help="ALFRED splits to train on")
-    train.add_argument("--device", help="cpu or cuda")
-    train.add_argument("--iterations", type=int, help="training steps")
-    train.add_argument("--backbone", choices=("resnet50", "resnet34", "resnet18"))
-    train.add_argument("--seed", type=int)
+    add_recipe_arguments(train, TRAIN_RECIPE, TRAIN_FLAGS)
     train.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     train.add_argument("--force", action="store_true", help="start over in an --out that holds another run")
     train.set_defaults(run_detector=run_train)
@@ -63,13 +61,12 @@ def run_train(args: argparse.Namespace) -> int:
     from alfredfc.detector.weights import DetectorWeightsError
     from alfredfc.detector.dataset import DetectionDataError
     from alfredfc.detector.train import DetectorTrainError, TrainRequest, train_detector
-    from alfredfc.recipe import RecipeError, apply_overrides, load_recipe, parse_set_options
+    from alfredfc.recipe import RecipeError
+    from alfredfc.recipe.detector import DetectorTrainRecipe
+    from alfredfc.recipe.flags import recipe_from_args
 
     try:
-        overrides = parse_set_options(args.set)
-        overrides.update({key: getattr(args, dest) for dest, key in TRAIN_FLAGS.items()
-                          if getattr(args, dest) is not None})
-        recipe = apply_overrides(load_recipe(args.recipe), overrides)
+        recipe = recipe_from_args(args, DetectorTrainRecipe, TRAIN_FLAGS)
         summary = train_detector(TrainRequest(args.alfred_root, args.out, recipe, args.weights, args.force))
     except (RecipeError, DetectorTrainError, DetectorWeightsError, DetectionDataError, FileNotFoundError) as error:
         print(f"alfredfc detector train: error: {error}", file=sys.stderr)

@@ -13,7 +13,7 @@ import contextlib
 import io
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,8 @@ from alfredfc.detector.model import DetectorConfig, RegionDetector
 from alfredfc.boxes import box_iou
 from alfredfc.detector.dataset import DetectionFrame, FrameTargets, detection_frames, frame_targets, usable_scans
 from alfredfc.detector.train import RECIPE_FILE
+from alfredfc.recipe import parse_section
+from alfredfc.recipe.detector import DetectorModelConfig
 
 COCO_STATS = ("AP", "AP50", "AP75", "AP_small", "AP_medium", "AP_large",
               "AR1", "AR10", "AR100", "AR_small", "AR_medium", "AR_large")
@@ -49,13 +51,14 @@ class DetectorEvaluation:
 
 
 def trained_detector_config(weights: Path, classes: Path | None = None, **overrides) -> DetectorConfig:
-    """A DetectorConfig for weights written by ``detector train``: backbone and sizes from its recipe.json."""
+    """A DetectorConfig for weights written by ``detector train``: its recipe.json's ``[model]`` (the backbone and
+    sizes it was trained with)."""
     weights = Path(weights)
     values: dict = {"weights": weights, "classes": classes}
     stamp = weights.parent / RECIPE_FILE
     if stamp.is_file():
         model = json.loads(stamp.read_text(encoding="utf-8"))["recipe"]["model"]
-        values.update(backbone=model["backbone"], min_size=model["min_size"], max_size=model["max_size"])
+        values.update(asdict(parse_section(DetectorModelConfig, model, f"{stamp} recipe [model]")))
     return replace(DetectorConfig(**values), **{k: v for k, v in overrides.items() if v is not None})
 
 
@@ -78,13 +81,14 @@ def evaluate_detector(detector: RegionDetector, request: EvalRequest) -> Detecto
 
 def pair_recall(detector: RegionDetector, request: EvalRequest, scans) -> dict:
     """Per ALFRED split: pairs, and the share whose target / destination box a region finds at positive_iou."""
+    from alfredfc.recipe.build import RegionsConfig
     from alfredfc.stages.extract import extract_pair
+    from alfredfc.stages.mask import MaskConfig
 
-    frames_recipe = {"mask": {"fill": request.mask_fill, "min_confidence": 0.0, "uncertain": "keep"},  # every pair
-                     "regions": {"source": "fasterrcnn_resnet50_fpn"}}
+    mask = MaskConfig(fill=request.mask_fill, min_confidence=0.0, uncertain="keep")  # every pair, as the build masks
     counts: dict[str, dict[str, int]] = {}
     for scan in tqdm(scans, desc="pair recall", unit="pair", disable=not request.progress):
-        pair = extract_pair(scan, frames_recipe, detector.class_names)
+        pair = extract_pair(scan, mask, RegionsConfig(source="fasterrcnn_resnet50_fpn"), detector.class_names)
         target, destination = detector.detect([pair.target, pair.destination])
         split = counts.setdefault(scan.alfred_split, {"pairs": 0, "target": 0, "destination": 0})
         split["pairs"] += 1

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import copy
 from concurrent.futures import ThreadPoolExecutor
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -50,19 +50,24 @@ BACKBONES = ("resnet50", "resnet34", "resnet18")
 AMP_DTYPES = {"cuda": torch.float16, "cpu": torch.bfloat16}  # the autocast dtype of the backbone + FPN per device
 
 
+def _fasterrcnn(option: str, default):
+    """A DetectorConfig field that is torchvision FasterRCNN's keyword ``option`` (``load_detector`` passes it on)."""
+    return field(default=default, metadata={"fasterrcnn": option})
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
-    """The recipe's ``[detector]`` section; ``weights``/``classes`` are None (empty in TOML) when not given."""
+    """The build recipe's ``[detector]`` section; ``weights``/``classes`` are None (empty in TOML) when not given."""
 
     weights: Path | None = None
     classes: Path | None = None
     random_init: bool = False
-    min_size: int = 800
-    max_size: int = 1333
-    score_threshold: float = 0.05
-    nms_threshold: float = 0.5
-    max_regions: int = 100  # K per image
-    rpn_post_nms_top_n: int = 1000
+    min_size: int = _fasterrcnn("min_size", 800)
+    max_size: int = _fasterrcnn("max_size", 1333)
+    score_threshold: float = _fasterrcnn("box_score_thresh", 0.05)
+    nms_threshold: float = _fasterrcnn("box_nms_thresh", 0.5)
+    max_regions: int = _fasterrcnn("box_detections_per_img", 100)  # K per image
+    rpn_post_nms_top_n: int = _fasterrcnn("rpn_post_nms_top_n_test", 1000)
     batch_size: int = 4
     device: str = "cpu"
     seed: int = 0  # used by random_init only
@@ -86,24 +91,9 @@ class DetectorConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"detector {name} must lie in [0, 1], got {getattr(self, name)!r}")
 
-    @classmethod
-    def from_recipe(cls, section: Mapping[str, object]) -> DetectorConfig:
-        """Build from a ``[detector]`` table holding exactly this class's fields (paths as strings, "" = none)."""
-        names = {f.name for f in fields(cls)}
-        missing, unknown = sorted(names - set(section)), sorted(set(section) - names)
-        if missing or unknown:
-            raise ValueError(f"[detector] section: missing keys {missing}, unknown keys {unknown}")
-        values = dict(section)
-        for key in ("weights", "classes"):
-            values[key] = Path(values[key]) if values[key] else None
-        return cls(**values)
-
-    def to_recipe(self) -> dict[str, object]:
-        """The inverse of ``from_recipe``: TOML-ready values."""
-        values = asdict(self)
-        for key in ("weights", "classes"):
-            values[key] = str(values[key]) if values[key] is not None else ""
-        return values
+    def fasterrcnn_options(self) -> dict[str, object]:
+        """FasterRCNN's keyword arguments that this config sets."""
+        return {f.metadata["fasterrcnn"]: getattr(self, f.name) for f in fields(self) if "fasterrcnn" in f.metadata}
 
 
 @dataclass(frozen=True)
@@ -183,12 +173,7 @@ class RegionDetector:
             "seed": self.config.seed if weights.source == "random-init" else None,
             "num_classes": len(self.class_names),
             "batch_norm_eps": weights.batch_norm_eps,
-            "min_size": self.config.min_size,
-            "max_size": self.config.max_size,
-            "score_threshold": self.config.score_threshold,
-            "nms_threshold": self.config.nms_threshold,
-            "max_regions": self.config.max_regions,
-            "rpn_post_nms_top_n": self.config.rpn_post_nms_top_n,
+            **{f.name: getattr(self.config, f.name) for f in fields(self.config) if "fasterrcnn" in f.metadata},
             "batch_size": self.config.batch_size,
             "device": str(self.device),
             "memory_format": "channels_last",
@@ -278,14 +263,7 @@ def load_detector(config: DetectorConfig) -> RegionDetector:
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
     weights = resolve_weights(config.weights, config.classes, config.random_init)
-    options = dict(
-        min_size=config.min_size,
-        max_size=config.max_size,
-        box_score_thresh=config.score_threshold,
-        box_nms_thresh=config.nms_threshold,
-        box_detections_per_img=config.max_regions,
-        rpn_post_nms_top_n_test=config.rpn_post_nms_top_n,
-    )
+    options = config.fasterrcnn_options()
     if weights.state_dict is None:
         with torch.random.fork_rng(devices=[]):  # seeded without touching the caller's generator
             torch.manual_seed(config.seed)

@@ -17,17 +17,19 @@ import json
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
 from tqdm import tqdm
 
 from alfredfc.alfred.types import ALFRED_TYPES
-from alfredfc.detector.model import detector_model
+from alfredfc.detector.model import DetectorConfig, detector_model
 from alfredfc.detector.weights import BACKGROUND, DetectorWeightsError, save_class_names
 from alfredfc.dataset.io import sha256_file, write_json_atomic
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
+from alfredfc.recipe import recipe_dict
+from alfredfc.recipe.detector import DetectorTrainConfig, DetectorTrainRecipe
 
 WEIGHTS_FILE = "detector.pth"
 CLASSES_FILE = "detector.classes.txt"
@@ -45,7 +47,7 @@ class DetectorTrainError(RuntimeError):
 class TrainRequest:
     alfred_root: Path
     out: Path
-    recipe: dict  # recipes/detector.toml's layout, overrides applied
+    recipe: DetectorTrainRecipe  # recipes/detector.toml, overrides applied
     weights: Path | None = None  # start weights (a FasterRCNN state dict of the same backbone); None: from scratch
     force: bool = False  # discard an earlier run of another recipe in ``out``
     progress: bool = True
@@ -71,49 +73,49 @@ def class_names() -> tuple[str, ...]:
 def train_detector(request: TrainRequest) -> TrainSummary:
     started = time.perf_counter()
     out, recipe = Path(request.out), request.recipe
-    data, model_recipe, train = recipe["data"], recipe["model"], recipe["train"]
+    data, train = recipe.data, recipe.train
     names = class_names()
-    stamp = {"recipe": recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
+    stamp = {"recipe": recipe_dict(recipe), "alfred_root": str(Path(request.alfred_root).resolve()),
              "start_weights": str(request.weights) if request.weights else None,
              "start_weights_sha256": sha256_file(request.weights) if request.weights else None,
              "freeze_batch_norm": request.weights is not None}
     _prepare_out(out, stamp, request.force)
-    frames = detection_frames(usable_scans(request.alfred_root, data["alfred_splits"], data["task_types"]),
-                              int(data["frame_stride"]))
+    frames = detection_frames(usable_scans(request.alfred_root, data.alfred_splits, data.task_types),
+                              data.frame_stride)
     save_class_names(out / CLASSES_FILE, names)
-    iterations = int(train["iterations"])
+    iterations = train.iterations
     if (out / WEIGHTS_FILE).is_file() and not (out / CHECKPOINT_FILE).exists():
         return TrainSummary(out, out / WEIGHTS_FILE, out / CLASSES_FILE, len(frames), iterations, iterations,
                             *_loss_ends(out), time.perf_counter() - started)
 
-    device = torch.device(train["device"])
+    device = torch.device(train.device)
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise DetectorTrainError(f"train.device {train['device']!r} asked for, but torch sees no CUDA device")
-    torch.manual_seed(int(recipe["seed"]))
+        raise DetectorTrainError(f"train.device {train.device!r} asked for, but torch sees no CUDA device")
+    torch.manual_seed(recipe.seed)
+    architecture = DetectorConfig(**asdict(recipe.model))  # the build's detector of these weights, [model] given
     model = detector_model(
-        model_recipe["backbone"], len(names), min_size=int(model_recipe["min_size"]),
-        max_size=int(model_recipe["max_size"]), box_batch_size_per_image=int(train["box_batch_size_per_image"]),
-        rpn_post_nms_top_n_train=int(train["rpn_post_nms_top_n_train"]),
+        recipe.model.backbone, len(names), **architecture.fasterrcnn_options(),
+        box_batch_size_per_image=train.box_batch_size_per_image,
+        rpn_post_nms_top_n_train=train.rpn_post_nms_top_n_train,
     )
     if request.weights is not None:
         load_start_weights(model, Path(request.weights))
         _freeze_batch_norm(model)
     model.to(device)
     optimizer = make_optimizer([p for p in model.parameters() if p.requires_grad], train)
-    order = torch.Generator().manual_seed(int(recipe["seed"]))
+    order = torch.Generator().manual_seed(recipe.seed)
     step = _resume(out, model, optimizer, order)
     resumed_at = step
     _truncate_log(out, step)
 
-    min_area, batch_size, flip = int(data["min_area"]), int(train["batch_size"]), bool(train["horizontal_flip"])
-    checkpoint_every = int(train["checkpoint_every"])
+    min_area, batch_size, flip = data.min_area, train.batch_size, train.horizontal_flip
     model.train()
     if request.weights is not None:
         _freeze_batch_norm(model)
     bar = tqdm(total=iterations, initial=step, desc="detector train", unit="step", disable=not request.progress)
     with open(out / LOG_FILE, "a", encoding="utf-8") as log:
         while step < iterations:
-            rate = learning_rate(step, iterations, float(train["learning_rate"]), int(train["warmup_iterations"]))
+            rate = learning_rate(step, iterations, float(train.learning_rate), train.warmup_iterations)
             for group in optimizer.param_groups:
                 group["lr"] = rate
             picks = torch.randint(len(frames), (batch_size,), generator=order).tolist()
@@ -133,7 +135,7 @@ def train_detector(request: TrainRequest) -> TrainSummary:
             log.flush()
             bar.update(1)
             bar.set_postfix(loss=f"{entry['loss']:.3f}")
-            if step % checkpoint_every == 0 or step == iterations:
+            if step % train.checkpoint_every == 0 or step == iterations:
                 _save_checkpoint(out, model, optimizer, order, step)
     bar.close()
     _save_atomic({k: v.detach().cpu() for k, v in model.state_dict().items()}, out / WEIGHTS_FILE)
@@ -142,14 +144,12 @@ def train_detector(request: TrainRequest) -> TrainSummary:
                         *_loss_ends(out), time.perf_counter() - started)
 
 
-def make_optimizer(parameters: list[torch.nn.Parameter], train: Mapping) -> torch.optim.Optimizer:
+def make_optimizer(parameters: list[torch.nn.Parameter], train: DetectorTrainConfig) -> torch.optim.Optimizer:
     """``train.optimizer``: "sgd" (with ``momentum``; fine-tuning) or "adamw" (from scratch in few steps: the demo)."""
-    name, rate, decay = train["optimizer"], float(train["learning_rate"]), float(train["weight_decay"])
-    if name == "sgd":
-        return torch.optim.SGD(parameters, lr=rate, momentum=float(train["momentum"]), weight_decay=decay)
-    if name == "adamw":
-        return torch.optim.AdamW(parameters, lr=rate, weight_decay=decay)
-    raise DetectorTrainError(f"train.optimizer must be 'sgd' or 'adamw', got {name!r}")
+    rate, decay = float(train.learning_rate), float(train.weight_decay)
+    if train.optimizer == "sgd":
+        return torch.optim.SGD(parameters, lr=rate, momentum=float(train.momentum), weight_decay=decay)
+    return torch.optim.AdamW(parameters, lr=rate, weight_decay=decay)
 
 
 def learning_rate(step: int, iterations: int, base: float, warmup: int) -> float:

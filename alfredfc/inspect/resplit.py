@@ -16,6 +16,7 @@ import numpy as np
 
 from alfredfc.dataset.format import (MANIFEST, REJECTS, SPLITS, load_contents, load_region_array, read_manifest,
                                      samples_file, signed_files)
+from alfredfc.recipe import parse_section
 from alfredfc.stages.assemble import pair_candidates, write_samples
 from alfredfc.stages.rejects import sample_rejects
 from alfredfc.stages.samples import SampleConfig
@@ -72,7 +73,8 @@ def resplit(out: Path, seed: int, sizes: tuple[int, int, int] | None = None,
     contents = load_contents(out)
     recipe = split_recipe(contents.manifest.get("recipe", {}), seed, sizes, group_by)
     iou = np.asarray(load_region_array(out, "iou"))
-    result = make_splits(pair_candidates(contents.pairs, iou), SplitConfig.from_recipe(recipe.get("split", {})),
+    split_config = parse_section(SplitConfig, recipe.get("split", {}), f"{out / 'manifest.json'} recipe [split]")
+    result = make_splits(pair_candidates(contents.pairs, iou), split_config,
                          SampleConfig.of_build(recipe.get("samples", {})), seed)
     previous = _archive_previous(out)
     write_samples(out, result)

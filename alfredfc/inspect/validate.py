@@ -17,7 +17,7 @@ import numpy as np
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.boxes import box_iou
 from alfredfc.stages.label import region_labels
-from alfredfc.stages.extract import UNCERTAIN_POLICIES
+from alfredfc.stages.mask import UNCERTAIN_POLICIES
 from alfredfc.stages.samples import NEGATIVE_KINDS, SampleConfig, sample_id, sample_labels
 from alfredfc.dataset.format import (FEATURE_DTYPES, FRAMES, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS,
                                      SAMPLE_FIELDS, SPLITS, load_region_array, read_manifest, samples_file,

@@ -17,12 +17,13 @@ from alfredfc.dataset.format import (FORMAT_VERSION, MANIFEST, PAIR_FIELDS, PAIR
                                      samples_file)
 from alfredfc.dataset.io import file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic
 from alfredfc.environment import build_environment
+from alfredfc.recipe.build import BuildRecipe, OutputConfig
 from alfredfc.stages.chunks import ChunkStore
 from alfredfc.stages.samples import PairCandidates, SampleConfig
 from alfredfc.stages.split import SplitConfig, make_splits
 
 
-def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
+def assemble(out: Path, store: ChunkStore, n_chunks: int, output: OutputConfig,
              progress: bool) -> tuple[list[dict], list[dict]]:
     """pairs.jsonl, images/ and regions/*.npy from the chunks, streaming one chunk at a time; the pairs.jsonl lines
     and the chunks' reject lines."""
@@ -34,7 +35,7 @@ def assemble(out: Path, store: ChunkStore, n_chunks: int, recipe: dict,
             else:
                 pairs.append({**entry, "chunk": index})
     total = sum(p["n_target_regions"] + p["n_destination_regions"] for p in pairs)
-    features_dtype = recipe["output"]["features_dtype"]
+    features_dtype = output.features_dtype
     dtypes = {name: array.dtype_of(features_dtype) for name, array in REGIONS.items()}
     maps = {name: _open_region_array(_assembling(out, array.file), dtypes[name], (total, *array.shape))
             for name, array in REGIONS.items()}
@@ -127,19 +128,18 @@ def write_samples(out: Path, result) -> None:
         write_jsonl_atomic(out / samples_file(split), (vars(s) for s in samples))
 
 
-def split_and_sample(out: Path, pairs: list[dict], recipe: dict):
+def split_and_sample(out: Path, pairs: list[dict], split: SplitConfig, samples: SampleConfig, seed: int):
     """The splits and their samples (``make_splits``) of the assembled pairs, written to samples/."""
     iou = np.load(out / REGIONS["iou"].file, mmap_mode="r")
-    result = make_splits(pair_candidates(pairs, iou), SplitConfig.from_recipe(recipe["split"]),
-                         SampleConfig.from_recipe(recipe["samples"]), int(recipe["seed"]))
+    result = make_splits(pair_candidates(pairs, iou), split, samples, seed)
     write_samples(out, result)
     return result
 
 
-def recall(out: Path, pairs: list[dict], recipe: dict) -> dict:
+def recall(out: Path, pairs: list[dict], positive_iou: float) -> dict:
     """Share of pairs whose ground truth has a region at IoU >= positive_iou, per frame: it bounds the samples."""
     iou = np.load(out / REGIONS["iou"].file, mmap_mode="r")
-    threshold = float(recipe["samples"]["positive_iou"])
+    threshold = float(positive_iou)
     hits = {"target": 0, "destination": 0}
     for line in pairs:
         for frame in hits:
@@ -156,20 +156,21 @@ def source_fingerprint(scans: Sequence[EpisodeScan]) -> str:
     return digest.hexdigest()
 
 
-def write_manifest(out: Path, recipe: dict, limit: int | None, key: dict, source: dict, result, recall: dict,
+def write_manifest(out: Path, recipe: BuildRecipe, limit: int | None, key: dict, source: dict, result, recall: dict,
                    detector: dict) -> None:
-    """manifest.json, written last: its presence marks a finished build."""
+    """manifest.json, written last: its presence marks a finished build; its recipe is the build key's (the tree
+    serialised)."""
     manifest = {
-        "name": recipe["name"],
-        "version": recipe["version"],
+        "name": recipe.name,
+        "version": recipe.version,
         "format_version": FORMAT_VERSION,
         "created_by": f"alfredfc {alfredfc.__version__}",
-        "recipe": recipe,
-        "seed": recipe["seed"],
+        "recipe": key["recipe"],
+        "seed": recipe.seed,
         "limit": limit,
         "source": source,
         "detector": detector,
-        "features_dtype": recipe["output"]["features_dtype"],
+        "features_dtype": recipe.output.features_dtype,
         "counts": result.counts,
         "shortfalls": result.shortfalls,
         "recall_at_positive_iou": recall,

@@ -12,11 +12,9 @@ import numpy as np
 from alfredfc.alfred.records import EpisodeError, PickPlacePair
 from alfredfc.alfred.walk import EpisodeScan
 from alfredfc.stages import oracle
-from alfredfc.stages.mask import load_mask_inputs, mask_placed_object
-from alfredfc.stages.outdir import BuildError
+from alfredfc.recipe.build import RegionsConfig
+from alfredfc.stages.mask import MaskConfig, load_mask_inputs, mask_placed_object
 from alfredfc.stages.rejects import reject_line
-
-UNCERTAIN_POLICIES = ("reject", "keep")  # mask.uncertain: what happens to an estimated mask below min_confidence
 
 
 class MaskUncertain(EpisodeError):
@@ -39,18 +37,11 @@ class ExtractedPair:
     oracle_boxes: tuple | None  # ((target boxes, classes), (destination boxes, classes)) for the oracle
 
 
-def check_mask_recipe(mask: dict) -> None:
-    policy, threshold = mask["uncertain"], mask["min_confidence"]
-    if policy not in UNCERTAIN_POLICIES:
-        raise BuildError(f"mask.uncertain must be one of {UNCERTAIN_POLICIES}, got {policy!r}")
-    if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0 <= threshold <= 1:
-        raise BuildError(f"mask.min_confidence must be a number in [0, 1], got {threshold!r}")
-
-
-def extract_or_reject(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) -> ExtractedPair | dict:
+def extract_or_reject(scan: EpisodeScan, mask: MaskConfig, regions: RegionsConfig,
+                      class_names: Sequence[str]) -> ExtractedPair | dict:
     """The extracted pair, or the reject line of an episode whose frames or masks cannot be used."""
     try:
-        return extract_pair(scan, recipe, class_names)
+        return extract_pair(scan, mask, regions, class_names)
     except MaskUncertain as error:
         return {**reject_line(scan, "mask", "mask_uncertain", error.message), "mask_confidence": error.confidence}
     except EpisodeError as error:
@@ -63,18 +54,19 @@ def extract_or_reject(scan: EpisodeScan, recipe: dict, class_names: Sequence[str
                            f"{error.strerror or error}")
 
 
-def extract_pair(scan: EpisodeScan, recipe: dict, class_names: Sequence[str]) -> ExtractedPair:
+def extract_pair(scan: EpisodeScan, mask: MaskConfig, regions: RegionsConfig,
+                 class_names: Sequence[str]) -> ExtractedPair:
     """Frames of the pair, the after-place frame with the placed object masked, and oracle boxes when asked."""
     pair: PickPlacePair = scan.pair
     inputs = load_mask_inputs(pair)
-    masked = mask_placed_object(inputs, fill=recipe["mask"]["fill"])
-    min_confidence = float(recipe["mask"]["min_confidence"])
-    if masked.confidence < min_confidence and recipe["mask"]["uncertain"] == "reject":
+    masked = mask_placed_object(inputs, fill=mask.fill)
+    min_confidence = float(mask.min_confidence)
+    if masked.confidence < min_confidence and mask.uncertain == "reject":
         raise MaskUncertain(masked.confidence, f"{inputs.source}: estimated mask confidence "
                             f"{masked.confidence:.3f} < mask.min_confidence {min_confidence}")
     oracle_boxes = None
-    if recipe["regions"]["source"] == "oracle":
+    if regions.oracle:
         oracle_boxes = oracle.oracle_boxes(pair, inputs.replay, inputs.instance_mask, masked.object_mask,
-                                           class_names, int(recipe["regions"]["oracle_min_area"]))
+                                           class_names, regions.oracle_min_area)
     return ExtractedPair(scan, inputs.pickup_first, masked.image, masked.method, round(masked.confidence, 4),
                          oracle_boxes)

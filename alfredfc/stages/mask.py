@@ -58,8 +58,10 @@ from alfredfc.alfred.files import decode_image, read_input
 from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.records import EpisodeError, PickPlacePair
 from alfredfc.alfred.rle import decode_rle
+from alfredfc.recipe import check_choice
 
 FILLS = ("zeros", "mean", "inpaint")
+UNCERTAIN_POLICIES = ("reject", "keep")  # what happens to an estimated mask below min_confidence
 CHANGE_THRESHOLD = 10  # channel difference that counts as a change in the put view (see the module doc)
 RELATIVE_CHANGE = 0.2  # a placed region keeps pixels changed by more than this share of its strong (90th pct) change
 LIFT_THRESHOLD = 28  # the same for the grasp, where only the held object's region is wanted
@@ -72,6 +74,21 @@ INSTANCE_MASKS_DIR = "instance_masks"  # replay outputs, beside raw_images/
 AUGMENTED_TRAJ = "augmented_traj_data.json"
 
 _COLOR_KEY = re.compile(r"^\(\s*(\d+)\s*,\s*(\d+)\s*,\s*(\d+)\s*\)$")
+
+
+@dataclass(frozen=True)
+class MaskConfig:
+    """The recipe's ``[mask]`` section: how the placed object is filled, and what an uncertain estimate becomes."""
+
+    fill: str = "zeros"  # one of FILLS
+    min_confidence: float = 0.75  # an estimated mask below it is uncertain
+    uncertain: str = "reject"  # one of UNCERTAIN_POLICIES: reject the pair at stage mask, or keep it flagged
+
+    def __post_init__(self) -> None:
+        check_choice("mask.fill", self.fill, FILLS)
+        check_choice("mask.uncertain", self.uncertain, UNCERTAIN_POLICIES)
+        if not 0 <= self.min_confidence <= 1:
+            raise ValueError(f"mask.min_confidence must be a number in [0, 1], got {self.min_confidence!r}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,12 +32,14 @@ from tqdm import tqdm
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.format import FORMAT_VERSION, PAIRS, REJECTS, read_manifest
 from alfredfc.dataset.io import read_jsonl, write_jsonl_atomic
+from alfredfc.detector.model import load_detector
+from alfredfc.recipe import recipe_dict
+from alfredfc.recipe.build import BuildRecipe
 from alfredfc.stages import assemble
 from alfredfc.stages.chunks import ChunkStore, partition
-from alfredfc.stages.extract import check_mask_recipe
 from alfredfc.stages.mask import confidence_summary
 from alfredfc.stages.outdir import BuildError, claimed, finished_build_matches, prepare_out
-from alfredfc.stages.regions import load_detector, make_chunk
+from alfredfc.stages.regions import make_chunk
 from alfredfc.stages.rejects import BEYOND_LIMIT, check_strict, coverage_problems, reject_line, sample_rejects
 
 
@@ -60,7 +62,7 @@ class Shard:
 class BuildRequest:
     alfred_root: Path
     out: Path
-    recipe: dict
+    recipe: BuildRecipe
     limit: int | None = None
     force: bool = False
     strict: bool = False
@@ -106,7 +108,6 @@ def build(request: BuildRequest) -> BuildSummary | ShardSummary:
 def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
     recipe = request.recipe
     out = request.out
-    check_mask_recipe(recipe["mask"])
     seconds: dict[str, float] = {}
     key = build_key(request)
     shard = request.shard
@@ -115,9 +116,8 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
     prepare_out(out, key if shard is None else {**key, "shard": [shard.index, shard.count]}, request.force)
 
     started = time.perf_counter()
-    scans = list(walk_episodes(request.alfred_root, tuple(recipe["source"]["alfred_splits"]),
-                               tuple(recipe["source"]["task_types"]), check_frames=True,
-                               follow_external_symlinks=request.follow_symlinks))
+    scans = list(walk_episodes(request.alfred_root, recipe.source.alfred_splits, recipe.source.task_types,
+                               check_frames=True, follow_external_symlinks=request.follow_symlinks))
     seconds["scan"] = time.perf_counter() - started
     rejects = [reject_line(s, "scan", s.status, s.message) for s in scans if s.status != "ok"]
     check_strict(request.strict, rejects)
@@ -137,7 +137,7 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
     owned = [i for i in range(len(chunks)) if shard is None or shard.owns(i)]
     todo = [i for i in owned if not store.done(i)]
     started = time.perf_counter()
-    detector = load_detector(recipe) if todo or not store.has_detector() else None
+    detector = load_detector(recipe.detector) if todo or not store.has_detector() else None
     seconds["load detector"] = time.perf_counter() - started
     if detector is not None:
         store.write_detector(detector.describe())
@@ -145,7 +145,7 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
         seconds[stage] = 0.0
     with ThreadPoolExecutor(max_workers=max(1, request.workers)) as pool:
         for index in tqdm(todo, desc="extract+detect", unit="chunk", disable=not request.progress):
-            make_chunk(store, index, chunks[index], detector, recipe, seconds, pool)
+            make_chunk(store, index, chunks[index], detector, recipe.mask, recipe.regions, seconds, pool)
     if shard is not None:
         store.write_marker({"build_key": key, "shard": [shard.index, shard.count], "chunks": len(chunks),
                             "source": source, "scan_rejects": rejects, "files": store.signatures(owned)})
@@ -159,13 +159,13 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
     out, recipe, store = request.out, request.recipe, ChunkStore.of(request.out)
     rejects = list(rejects)
     started = time.perf_counter()
-    pairs, chunk_rejects = assemble.assemble(out, store, n_chunks, recipe, request.progress)
+    pairs, chunk_rejects = assemble.assemble(out, store, n_chunks, recipe.output, request.progress)
     rejects.extend(chunk_rejects)
     check_strict(request.strict, rejects)
     seconds["assemble"] = time.perf_counter() - started
 
     started = time.perf_counter()
-    result = assemble.split_and_sample(out, pairs, recipe)
+    result = assemble.split_and_sample(out, pairs, recipe.split, recipe.samples, recipe.seed)
     rejects.extend(sample_rejects(pairs, result))
     seconds["split+samples"] = time.perf_counter() - started
 
@@ -174,7 +174,7 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
     if missed:
         raise BuildError(f"{out}: internal error, refusing to finish a build that would hide an episode: {missed[0]}")
     write_jsonl_atomic(out / REJECTS, rejects)
-    recall = assemble.recall(out, pairs, recipe)
+    recall = assemble.recall(out, pairs, recipe.samples.positive_iou)
     check_strict(request.strict, rejects)
     assemble.write_manifest(out, recipe, request.limit, key, source, result, recall, store.detector())
     shutil.rmtree(store.work)
@@ -184,7 +184,7 @@ def finish_build(request: BuildRequest, key: dict, n_chunks: int, source: dict, 
 
 def build_key(request: BuildRequest) -> dict:
     """What makes two builds the same build: the recipe, the root, the limit and whether links are followed."""
-    return {"recipe": request.recipe, "alfred_root": str(Path(request.alfred_root).resolve()),
+    return {"recipe": recipe_dict(request.recipe), "alfred_root": str(Path(request.alfred_root).resolve()),
             "limit": request.limit, "follow_symlinks": request.follow_symlinks,
             "format_version": FORMAT_VERSION}
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 
 import cv2
 import numpy as np
@@ -16,22 +17,19 @@ from alfredfc.alfred.walk import EpisodeScan
 from alfredfc.boxes import box_iou
 from alfredfc.dataset.format import FRAMES, REGIONS
 from alfredfc.stages.chunks import ChunkStore
+from alfredfc.recipe.build import RegionsConfig
 from alfredfc.stages.extract import ExtractedPair, extract_or_reject
+from alfredfc.stages.mask import MaskConfig
 
 
 
-def load_detector(recipe: dict):
-    from alfredfc.detector.model import DetectorConfig, load_detector
-
-    return load_detector(DetectorConfig.from_recipe(recipe["detector"]))
-
-
-def make_chunk(store: ChunkStore, index: int, scans: Sequence[EpisodeScan], detector, recipe: dict,
-               seconds: dict, pool: ThreadPoolExecutor) -> None:
+def make_chunk(store: ChunkStore, index: int, scans: Sequence[EpisodeScan], detector, mask: MaskConfig,
+               regions_config: RegionsConfig, seconds: dict, pool: ThreadPoolExecutor) -> None:
     """Chunk ``index`` of ``scans`` into ``store``; the wall seconds of extract and detect are added to ``seconds``."""
     started = time.perf_counter()
     extracted, entries = [], []
-    for scan, result in zip(scans, pool.map(lambda s: extract_or_reject(s, recipe, detector.class_names), scans)):
+    extract = partial(extract_or_reject, mask=mask, regions=regions_config, class_names=detector.class_names)
+    for scan, result in zip(scans, pool.map(extract, scans)):
         if isinstance(result, ExtractedPair):
             extracted.append(result)
         else:
@@ -40,7 +38,7 @@ def make_chunk(store: ChunkStore, index: int, scans: Sequence[EpisodeScan], dete
 
     started = time.perf_counter()
     frames = [image for pair in extracted for image in (pair.target, pair.destination)]
-    if recipe["regions"]["source"] == "oracle":
+    if regions_config.oracle:
         boxes = [b for pair in extracted for b, _ in pair.oracle_boxes]
         classes = [c for pair in extracted for _, c in pair.oracle_boxes]
         regions = detector.regions_for_boxes(frames, boxes, classes) if frames else []
@@ -68,7 +66,7 @@ def make_chunk(store: ChunkStore, index: int, scans: Sequence[EpisodeScan], dete
             arrays["slot"].append(np.full(n, slot, np.int32))
         store.write_destination(index, slot, _encode_png(pair.destination))
         entries.append(_pair_entry(scan, pair, len(target_regions.boxes), len(destination_regions.boxes), slot,
-                                   float(recipe["mask"]["min_confidence"])))
+                                   float(mask.min_confidence)))
     store.write(index, arrays, entries)
 
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from alfredfc.stages.label import POSITIVE, region_labels
-from alfredfc.recipe import section_values
+from alfredfc.recipe import parse_section
 
 NEGATIVE_KINDS = ("region", "instruction", "both")
 REGION_NEGATIVE_SIDES = ("target", "destination", "either")
@@ -97,15 +97,17 @@ class Sample:
 
 @dataclass(frozen=True)
 class SampleConfig:
+    """The build recipe's ``[samples]`` section: how regions are labelled and samples drawn."""
+
     positive_iou: float = 0.7
     negative_iou: float = 0.3
-    negative_kinds: Mapping[str, float] = field(
-        default_factory=lambda: {"region": 1 / 3, "instruction": 1 / 3, "both": 1 / 3}
-    )
     max_positives_per_instruction: int = 4  # distinct positive region pairs one instruction may be used with
     balance_ratio: float = 1.0  # negatives per positive
     region_negative: str = "target"  # which candidate a region negative replaces (REGION_NEGATIVE_SIDES)
     instruction_partners: str = "other-type-pair"  # episodes a swapped instruction may come from
+    negative_kinds: Mapping[str, float] = field(
+        default_factory=lambda: {"region": 1 / 3, "instruction": 1 / 3, "both": 1 / 3}
+    )
 
     def __post_init__(self) -> None:
         if not 0 <= self.negative_iou < self.positive_iou <= 1:
@@ -136,18 +138,10 @@ class SampleConfig:
         return image_types != instruction_types
 
     @classmethod
-    def from_recipe(cls, section: Mapping) -> SampleConfig:
-        """From the recipe's ``[samples]`` table; absent keys keep their defaults, unknown keys are an error."""
-        values = section_values(section, cls, "samples")
-        if "negative_kinds" in values:
-            values["negative_kinds"] = {str(k): float(v) for k, v in values["negative_kinds"].items()}
-        return cls(**values)
-
-    @classmethod
     def of_build(cls, section: Mapping) -> SampleConfig:
         """The rules a finished build was made with, from its manifest's ``[samples]``: a build whose recipe lacks
         a key predates it and followed ``EARLIER_RULES``, so checking it by today's defaults would be wrong."""
-        return cls.from_recipe({**EARLIER_RULES, **section})
+        return parse_section(cls, {**EARLIER_RULES, **section}, "manifest.json recipe [samples]")
 
 
 def sample_id(episode: str, repeat_idx: int, instruction_episode: str, target_region: int,

@@ -16,6 +16,8 @@ from datetime import timedelta
 from pathlib import Path
 
 from alfredfc.dataset.format import WORK
+from alfredfc.recipe import parse_section
+from alfredfc.recipe.build import BuildRecipe
 from alfredfc.stages.chunks import ChunkStore
 from alfredfc.stages.outdir import BuildError, claimed, finished_build_matches, prepare_out
 from alfredfc.stages.pipeline import (
@@ -38,7 +40,8 @@ def merge_shards(out: Path, shard_dirs: Sequence[Path], force: bool = False, str
         raise BuildError(f"{out}: is one of the shards; merge into another folder")
     markers = [ChunkStore.of(d).read_marker() for d in shard_dirs]
     key = _check_shards(shard_dirs, markers)
-    request = BuildRequest(alfred_root=Path(key["alfred_root"]), out=out, recipe=key["recipe"], limit=key["limit"],
+    recipe = parse_section(BuildRecipe, key["recipe"], f"{shard_dirs[0]}: the shard marker's recipe")
+    request = BuildRequest(alfred_root=Path(key["alfred_root"]), out=out, recipe=recipe, limit=key["limit"],
                            force=force, strict=strict, progress=progress, follow_symlinks=key["follow_symlinks"])
     with claimed(out):
         if finished_build_matches(out, key):
@@ -110,7 +113,7 @@ def build_distributed(request: BuildRequest) -> BuildSummary | ShardSummary:
     if ranks is None:
         raise BuildError("--distributed: RANK and WORLD_SIZE are not set; start the build with torchrun")
     rank, world = ranks.rank, ranks.world
-    device = str(request.recipe["detector"]["device"])
+    device = request.recipe.detector.device
     if device not in ("cpu", "cuda"):
         raise BuildError(f"--distributed: detector device {device!r}; use cpu or cuda (rank r takes cuda:LOCAL_RANK)")
     if device == "cuda":

@@ -19,17 +19,18 @@ import numpy as np
 
 from alfredfc.dataset.format import SPLITS
 from alfredfc.stages.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
-from alfredfc.recipe import section_values
 
 GROUP_BY = ("episode", "scene")
 
 
 @dataclass(frozen=True)
 class SplitConfig:
-    sizes: Mapping[str, int] = field(default_factory=lambda: {"train": 4420, "val": 642, "test": 686})
+    """The build recipe's ``[split]`` section: what never straddles splits, where they come from, their sizes."""
+
     group_by: str = "episode"
     train_sources: tuple[str, ...] = ("train",)  # ALFRED splits that feed train and val
     test_sources: tuple[str, ...] = ("valid_seen", "valid_unseen")
+    sizes: Mapping[str, int] = field(default_factory=lambda: {"train": 4420, "val": 642, "test": 686})
 
     def __post_init__(self) -> None:
         if set(self.sizes) != set(SPLITS) or any(int(n) < 0 for n in self.sizes.values()):
@@ -39,17 +40,6 @@ class SplitConfig:
         overlap = set(self.train_sources) & set(self.test_sources)
         if overlap:
             raise ValueError(f"ALFRED split(s) {sorted(overlap)} are in both train_sources and test_sources")
-
-    @classmethod
-    def from_recipe(cls, section: Mapping) -> SplitConfig:
-        """From the recipe's ``[split]`` table; absent keys keep their defaults, unknown keys are an error."""
-        values = section_values(section, cls, "split")
-        if "sizes" in values:
-            values["sizes"] = {str(k): int(v) for k, v in values["sizes"].items()}
-        for key in ("train_sources", "test_sources"):
-            if key in values:
-                values[key] = tuple(values[key])
-        return cls(**values)
 
 
 @dataclass(frozen=True)
