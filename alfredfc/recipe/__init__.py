@@ -176,7 +176,7 @@ def apply_overrides(recipe, overrides: Mapping[str, object]):
         if isinstance(leaf[key], dict):
             raise RecipeError(f"{dotted!r} is a section; override one of its keys")
         leaf[key] = value
-    return parse_section(type(recipe), table, "override")
+    return parse_section(type(recipe), table, "overridden recipe")
 
 
 def parse_set_options(options: Sequence[str]) -> dict[str, object]:
