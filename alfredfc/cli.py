@@ -1,7 +1,9 @@
 """The ``alfredfc`` command line: one sub-command per module of ``alfredfc.commands``.
 
 Each command module defines ``add_arguments(parser)`` and ``run(args) -> int`` and imports the heavy library
-code (torch, cv2) inside ``run`` so that ``alfredfc --help`` stays fast.
+code (torch, cv2) inside ``run`` so that ``alfredfc --help`` stays fast. Errors are handled here, once: an
+``AlfredfcError`` or an ``OSError`` (a file that cannot be read or written; both name the file or setting) prints
+``alfredfc COMMAND: error: MESSAGE`` and exits 1; anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import importlib
 import sys
 
 import alfredfc
+from alfredfc.errors import AlfredfcError
 
 # (command name, module under alfredfc.commands, one-line help)
 COMMANDS: list[tuple[str, str, str]] = [
@@ -43,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(f"alfredfc.commands.{module_name}")
         command_parser = sub.add_parser(name, help=help_text, description=module.__doc__)
         module.add_arguments(command_parser)
-        command_parser.set_defaults(run=module.run)
+        command_parser.set_defaults(run=module.run, command_prog=command_parser.prog)  # a sub-command sets its own
     return parser
 
 
@@ -54,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `alfredfc stats OUT | head`: the reader left, which is not an error
         sys.stderr.close()
         return 0
+    except (AlfredfcError, OSError) as error:
+        print(f"{args.command_prog}: error: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:  # Ctrl-C: what is finished is kept, no traceback
         hint = "; rerun the same command to resume" if args.command in RESUMABLE else ""
         print(f"alfredfc {args.command}: interrupted{hint}", file=sys.stderr)

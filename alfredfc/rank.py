@@ -16,8 +16,9 @@ import torch
 
 from alfredfc.boxes import GEOMETRY_DIM
 from alfredfc.dataset.format import PAIR_FIELDS, PAIRS
-from alfredfc.dataset.io import DatasetError, read_jsonl
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.dataset.loader import load_region_arrays
+from alfredfc.errors import DatasetError
 from alfredfc.model import ExtendedTDU, Regions
 from alfredfc.model.inputs import concat_regions, stack_rows
 from alfredfc.model.models import DESTINATION_MODE, TARGET_MODE

@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from alfredfc.dataset.loader import collate, identity_file, open_split, split_instructions
+from alfredfc.errors import TrainError
 from alfredfc.metrics import (CONFUSION_COLUMNS, SIGNIFICANCE_TEST, Prediction, confusion_counts, mean_confusion,
                               welch_p_value)
 from alfredfc.model import MODEL_KINDS, ModelConfig, build_model, compute_outputs, count_parameters
@@ -190,7 +191,7 @@ def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]
     if stored_path.is_file():
         stored = json.loads(stored_path.read_text())
         if without_steps({k: stored.get(k) for k in identity}) != without_steps(identity):
-            raise ValueError(f"{stored_path}: the run there has another configuration; use another --run-dir")
+            raise TrainError(f"{stored_path}: the run there has another configuration; use another --run-dir")
         if stored["recipe"] != recipe:  # a resume may raise train.steps (other ranks read, never rewrite, it)
             stored["recipe"] = recipe
             stored_path.write_text(json.dumps(stored, indent=1))
@@ -222,7 +223,7 @@ class TrainingObjective(nn.Module):
 def rank_slice(indices: list[int], ranks: Ranks) -> list[int]:
     """This rank's share of a step's batch; the shares of all ranks are the batch."""
     if len(indices) % ranks.world:
-        raise ValueError(f"train.batch_size {len(indices)} is not a multiple of the {ranks.world} torchrun processes")
+        raise TrainError(f"train.batch_size {len(indices)} is not a multiple of the {ranks.world} torchrun processes")
     return indices[ranks.rank::ranks.world]
 
 
@@ -407,7 +408,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError("--device cuda: no CUDA device is available")
+        raise TrainError("--device cuda: no CUDA device is available")
     recipe = recipe_dict(recipe_from_args(args, TrainRecipe, RECIPE_FLAGS))
     run_dir = args.run_dir or Path("runs") / args.model
     ranks, device = init_torchrun(args.device)

@@ -24,9 +24,9 @@ import numpy as np
 
 from alfredfc.alfred.frames import frames_dir
 from alfredfc.alfred.pairs import placement_pairs
-from alfredfc.alfred.records import EpisodeError
 from alfredfc.alfred.trajectory import read_episode
 from alfredfc.alfred.walk import walk_episodes
+from alfredfc.errors import EpisodeError
 from alfredfc.stages.mask import estimate_mask, load_mask_inputs, replay_mask
 from alfredfc.paths import DEFAULT_RECIPE
 from alfredfc.recipe import load_recipe

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from alfredfc.dataset.format import REGIONS
-from alfredfc.dataset.io import DatasetError
 from alfredfc.dataset.loader import FetchCarryDataset, collate, split_instructions
+from alfredfc.errors import DatasetError
 from alfredfc.model import Text
 
 OBJECTS = ["apple", "mug", "book", "pencil", "soap", "kettle"]

@@ -9,9 +9,10 @@ import pytest
 
 from alfredfc.detector.weights import save_class_names
 from alfredfc.cli import main
-from alfredfc.detector.dataset import DetectionDataError, detection_frames, frame_targets, usable_scans
+from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 from alfredfc.detector.evaluate import coco_stats, found_at_iou
 from alfredfc.detector.train import class_names
+from alfredfc.errors import DetectionDataError
 from alfredfc.synth import generate_root
 
 pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out

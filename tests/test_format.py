@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from alfredfc.dataset.format import MANIFEST, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS, SAMPLE_FIELDS, SPLITS
-from alfredfc.dataset.io import DatasetError, read_jsonl
+from alfredfc.dataset.io import read_jsonl
+from alfredfc.errors import DatasetError
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from alfredfc.alfred.records import EpisodeError
+from alfredfc.errors import EpisodeError
 from alfredfc.stages.mask import (
     MaskInputs,
     estimate_mask,

@@ -14,11 +14,11 @@ import pytest
 
 from alfredfc.alfred.frames import frame_file_name, frame_path, load_frame
 from alfredfc.alfred.pairs import find_pair
-from alfredfc.alfred.records import EpisodeError
 from alfredfc.alfred.rle import decode_rle
 from alfredfc.alfred.summary import scan_record
 from alfredfc.alfred.trajectory import object_type, read_episode
 from alfredfc.alfred.walk import ALL_SPLITS, find_split_dirs, walk_episodes
+from alfredfc.errors import EpisodeError
 
 REAL_ROOT = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
 needs_real = pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")

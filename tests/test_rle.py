@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from alfredfc.alfred.records import EpisodeError
 from alfredfc.alfred.rle import decode_rle, mask_box
+from alfredfc.errors import EpisodeError
 
 
 def loop_decode(runs, height=300, width=300):

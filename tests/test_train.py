@@ -45,7 +45,7 @@ def test_short_training_run_loss_falls_and_writes_outputs(tiny, tmp_path, capsys
     assert "shefu" in capsys.readouterr().out.splitlines()[1]
 
 
-def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path):
+def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path, capsys):
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     flags = [*TINY_FLAGS, "--model", "tdu", "--eval-every", "10"]
     main(["train", str(tiny), "--run-dir", str(whole), "--steps", "20", *flags])
@@ -56,8 +56,10 @@ def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path):
     assert a["step"] == b["step"] == 20
     assert (whole / "seed-0" / "vocab.txt").read_bytes() == (resumed / "seed-0" / "vocab.txt").read_bytes()
     assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
-    with pytest.raises(ValueError, match="another configuration"):
-        main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "20", *flags, "--set", "train.beta1=0.5"])
+    capsys.readouterr()
+    assert main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "20", *flags, "--set", "train.beta1=0.5"]) == 1
+    error = capsys.readouterr().err
+    assert error.startswith("alfredfc train: error: ") and "another configuration" in error, error
 
 
 @pytest.mark.parametrize("kind", ["shefu-no-head", "shefu-no-tail"])

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from alfredfc.alfred.records import EpisodeError
+from alfredfc.errors import EpisodeError
 
 # extension -> (the bytes an image file of that kind starts with, those it ends with: a truncated JPEG decodes, grey
 # below the cut)

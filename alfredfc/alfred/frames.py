@@ -18,7 +18,8 @@ import cv2
 import numpy as np
 
 from alfredfc.alfred.files import decode_image, read_input
-from alfredfc.alfred.records import FRAME_SIZE, Episode, EpisodeError
+from alfredfc.alfred.records import FRAME_SIZE, Episode
+from alfredfc.errors import EpisodeError
 
 RAW_IMAGES = "raw_images"
 FRAME_EXTENSIONS = (".jpg", ".png")  # in order of preference

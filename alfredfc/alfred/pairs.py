@@ -13,8 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from alfredfc.alfred.frames import frame_file_name
-from alfredfc.alfred.records import Episode, EpisodeError, Interaction, PickPlacePair
+from alfredfc.alfred.records import Episode, Interaction, PickPlacePair
 from alfredfc.alfred.rle import decode_rle, mask_box
+from alfredfc.errors import EpisodeError
 
 
 def target_type(episode: Episode) -> str:

@@ -15,15 +15,6 @@ FRAME_SIZE = 300  # raw_images are 300x300 in every ALFRED download
 Box = tuple[float, float, float, float]
 
 
-class EpisodeError(Exception):
-    """An episode that cannot be used: ``reason`` is a stable code for reports, the message says why."""
-
-    def __init__(self, reason: str, message: str):
-        super().__init__(f"{reason}: {message}")
-        self.reason = reason
-        self.message = message
-
-
 @dataclass(frozen=True)
 class Annotation:
     repeat_idx: int

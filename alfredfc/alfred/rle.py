@@ -11,7 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from alfredfc.alfred.records import FRAME_SIZE, Box, EpisodeError
+from alfredfc.alfred.records import FRAME_SIZE, Box
+from alfredfc.errors import EpisodeError
 
 
 def decode_rle(runs: Sequence[Sequence[int]], height: int = FRAME_SIZE, width: int = FRAME_SIZE) -> np.ndarray:

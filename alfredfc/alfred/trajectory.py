@@ -15,7 +15,8 @@ import re
 from pathlib import Path
 
 from alfredfc.alfred.files import read_input
-from alfredfc.alfred.records import Annotation, Episode, EpisodeError, Interaction
+from alfredfc.alfred.records import Annotation, Episode, Interaction
+from alfredfc.errors import EpisodeError
 
 _INSTANCE_SUFFIX = re.compile(r"_\d+$")
 

@@ -26,8 +26,9 @@ from pathlib import Path
 from alfredfc.alfred.files import read_input
 from alfredfc.alfred.frames import frame_path, frames_dir, load_frame
 from alfredfc.alfred.pairs import find_pair
-from alfredfc.alfred.records import Episode, EpisodeError, PickPlacePair
+from alfredfc.alfred.records import Episode, PickPlacePair
 from alfredfc.alfred.trajectory import parse_episode
+from alfredfc.errors import EpisodeError
 
 TRAIN_VALID_SPLITS = ("train", "valid_seen", "valid_unseen")
 TEST_SPLITS = ("tests_seen", "tests_unseen")

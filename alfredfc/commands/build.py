@@ -7,7 +7,6 @@ builds one shard per rank and merges on rank 0."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from alfredfc.paths import DEFAULT_RECIPE
@@ -64,7 +63,7 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
 
     from alfredfc.recipe.build import BuildRecipe
     from alfredfc.recipe.flags import recipe_from_args
-    from alfredfc.stages.outdir import BuildError
+    from alfredfc.errors import BuildError
     from alfredfc.stages.pipeline import BuildRequest, ShardSummary, build
     from alfredfc.stages.shard import build_distributed
 
@@ -84,7 +83,7 @@ def run_build(alfred_root: Path, args: argparse.Namespace):
 
 def requested_shard(args: argparse.Namespace):
     """The Shard of --num-shards/--shard-index (both or neither; not with --distributed), or None."""
-    from alfredfc.stages.outdir import BuildError
+    from alfredfc.errors import BuildError
     from alfredfc.stages.pipeline import Shard
 
     count, index = getattr(args, "num_shards", None), getattr(args, "shard_index", None)
@@ -133,13 +132,5 @@ def format_summary(summary) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.detector.weights import DetectorWeightsError
-    from alfredfc.stages.outdir import BuildError
-    from alfredfc.recipe import RecipeError
-
-    try:
-        run_build(args.alfred_root, args)
-    except (BuildError, RecipeError, DetectorWeightsError, FileNotFoundError) as error:
-        print(f"alfredfc build: error: {error}", file=sys.stderr)
-        return 1
+    run_build(args.alfred_root, args)
     return 0

@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 from alfredfc.commands.build import add_build_options, run_build
@@ -34,11 +33,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.detector.weights import DetectorWeightsError
-    from alfredfc.stages.outdir import BuildError
-    from alfredfc.detector.dataset import DetectionDataError
-    from alfredfc.detector.train import DetectorTrainError
-    from alfredfc.recipe import RecipeError
     from alfredfc.synth import generate_root
 
     root = args.out / "alfred"
@@ -46,13 +40,8 @@ def run(args: argparse.Namespace) -> int:
         generate_root(root, episodes=args.episodes, seed=args.synth_seed, replay_masks=True)
         print(f"synthetic ALFRED root: {root} ({args.episodes} episodes, with replay masks)")
     dataset = args.out / ("alfred-fc-trained-detector" if args.trained_detector else "alfred-fc")
-    try:
-        settings = _trained_detector_settings(args) if args.trained_detector else []
-        dataset_args = argparse.Namespace(**{**vars(args), "out": dataset, "set": [*settings, *args.set]})
-        run_build(root, dataset_args)
-    except (BuildError, RecipeError, DetectorWeightsError, DetectorTrainError, DetectionDataError) as error:
-        print(f"alfredfc demo: error: {error}", file=sys.stderr)
-        return 1
+    settings = _trained_detector_settings(args) if args.trained_detector else []
+    run_build(root, argparse.Namespace(**{**vars(args), "out": dataset, "set": [*settings, *args.set]}))
     print(f"dataset: {dataset}  (inspect it: alfredfc stats {dataset})")
     return 0
 

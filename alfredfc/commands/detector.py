@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from alfredfc.paths import RECIPES_DIR
@@ -58,19 +57,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from alfredfc.detector.weights import DetectorWeightsError
-    from alfredfc.detector.dataset import DetectionDataError
-    from alfredfc.detector.train import DetectorTrainError, TrainRequest, train_detector
-    from alfredfc.recipe import RecipeError
+    from alfredfc.detector.train import TrainRequest, train_detector
     from alfredfc.recipe.detector import DetectorTrainRecipe
     from alfredfc.recipe.flags import recipe_from_args
 
-    try:
-        recipe = recipe_from_args(args, DetectorTrainRecipe, TRAIN_FLAGS)
-        summary = train_detector(TrainRequest(args.alfred_root, args.out, recipe, args.weights, args.force))
-    except (RecipeError, DetectorTrainError, DetectorWeightsError, DetectionDataError, FileNotFoundError) as error:
-        print(f"alfredfc detector train: error: {error}", file=sys.stderr)
-        return 1
+    recipe = recipe_from_args(args, DetectorTrainRecipe, TRAIN_FLAGS)
+    summary = train_detector(TrainRequest(args.alfred_root, args.out, recipe, args.weights, args.force))
     state = "already trained" if summary.resumed_at == summary.steps else (
         f"resumed at step {summary.resumed_at}" if summary.resumed_at else "trained")
     print(f"detector {state}: {summary.steps} steps on {summary.frames} frames in {summary.seconds:.0f} s; "
@@ -81,18 +73,12 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_eval(args: argparse.Namespace) -> int:
     from alfredfc.detector.model import load_detector
-    from alfredfc.detector.weights import DetectorWeightsError
-    from alfredfc.detector.dataset import DetectionDataError
     from alfredfc.detector.evaluate import EvalRequest, evaluate_detector, format_evaluation, trained_detector_config
 
-    try:
-        config = trained_detector_config(args.weights, args.classes, backbone=args.backbone, device=args.device)
-        request = EvalRequest(args.alfred_root, tuple(args.splits), frame_stride=args.frame_stride,
-                              positive_iou=args.positive_iou)
-        evaluation = evaluate_detector(load_detector(config), request)
-    except (DetectorWeightsError, DetectionDataError, FileNotFoundError, ValueError) as error:
-        print(f"alfredfc detector eval: error: {error}", file=sys.stderr)
-        return 1
+    config = trained_detector_config(args.weights, args.classes, backbone=args.backbone, device=args.device)
+    request = EvalRequest(args.alfred_root, tuple(args.splits), frame_stride=args.frame_stride,
+                          positive_iou=args.positive_iou)
+    evaluation = evaluate_detector(load_detector(config), request)
     print(format_evaluation(evaluation))
     if args.json:
         args.json.write_text(json.dumps(vars(evaluation), indent=2, sort_keys=True) + "\n", encoding="utf-8")

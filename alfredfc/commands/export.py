@@ -4,7 +4,6 @@ a script (needs the `hub` extra: pip install "alfredfc[hub]")."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
@@ -23,12 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from alfredfc.export.layout import require_hub
 
-    try:
-        require_hub()
-    except ImportError as error:
-        print(f"alfredfc export: error: {error}", file=sys.stderr)
-        return 1
-    from alfredfc.export.writer import ExportError, ExportRequest, export_dataset
+    require_hub()
+    from alfredfc.export.writer import ExportRequest, export_dataset
 
     context_regions = args.context_regions
     if context_regions is None:
@@ -39,11 +34,7 @@ def run(args: argparse.Namespace) -> int:
         context_regions = load_recipe(DEFAULT_TRAIN_RECIPE, TrainRecipe).model.context_regions
     request = ExportRequest(args.out, args.to, context_regions, args.shard_rows, args.row_group_rows,
                             progress=not args.no_progress)
-    try:
-        summary = export_dataset(request)
-    except ExportError as error:
-        print(f"alfredfc export: error: {error}", file=sys.stderr)
-        return 1
+    summary = export_dataset(request)
     rows = " / ".join(f"{split} {count}" for split, count in summary.rows.items())
     print(f"exported {args.out} to {summary.to}: rows {rows}, {summary.files} files, "
           f"{summary.bytes / 2**20:.1f} MiB")

@@ -4,7 +4,6 @@ byte-identical to a one-process build. The shard folders are left as they are (d
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 
@@ -16,14 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.stages.outdir import BuildError
     from alfredfc.stages.shard import merge_shards
     from alfredfc.commands.build import format_summary
 
-    try:
-        summary = merge_shards(args.out, args.shards, force=args.force, strict=args.strict)
-    except (BuildError, OSError) as error:
-        print(f"alfredfc merge: error: {error}", file=sys.stderr)
-        return 1
-    print(format_summary(summary))
+    print(format_summary(merge_shards(args.out, args.shards, force=args.force, strict=args.strict)))
     return 0

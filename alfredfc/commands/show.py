@@ -35,12 +35,7 @@ def run(args: argparse.Namespace) -> int:
         image = show.render_grid(contents, samples)
         png = args.png or Path("grid.png")
     else:
-        try:
-            sample = show.find_sample(contents, args.sample_id)
-        except KeyError as error:
-            print(f"alfredfc show: {error.args[0]}", file=sys.stderr)
-            return 1
-        image = show.render_sample(contents, sample)
+        image = show.render_sample(contents, show.find_sample(contents, args.sample_id))
         png = args.png or Path(f"{args.sample_id.replace('/', '_')}.png")
     show.write_png(png, image)
     print(f"wrote {png}")

@@ -27,11 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from alfredfc.inspect.resplit import resplit
 
-    try:
-        result, previous = resplit(args.out, args.seed, args.sizes, args.group_by)
-    except (OSError, ValueError) as error:  # unreadable, truncated or corrupted files, each named
-        print(f"alfredfc split: error: {error}", file=sys.stderr)
-        return 1
+    result, previous = resplit(args.out, args.seed, args.sizes, args.group_by)
     for split, samples in result.samples.items():
         short = result.shortfalls[split]
         print(f"{split}: {len(samples)} samples" + (f" ({short} short of the requested size)" if short else ""))

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from alfredfc.boxes import GEOMETRY_DIM
-from alfredfc.dataset.io import DatasetError, read_jsonl
+from alfredfc.dataset.io import read_jsonl
+from alfredfc.errors import DatasetError
 from alfredfc.stages.samples import Sample
 
 FORMAT_VERSION = 2  # 2: pairs.jsonl has mask_confidence and mask_uncertain
@@ -103,9 +104,9 @@ def read_manifest(out: Path) -> dict:
     try:
         manifest = json.loads(path.read_bytes())
     except ValueError as error:  # truncated or not UTF-8
-        raise ValueError(f"{path}: not valid JSON ({error})") from None
+        raise DatasetError(f"{path}: not valid JSON ({error})") from None
     if not isinstance(manifest, dict):
-        raise ValueError(f"{path}: the top level is {type(manifest).__name__}, not an object")
+        raise DatasetError(f"{path}: the top level is {type(manifest).__name__}, not an object")
     return manifest
 
 

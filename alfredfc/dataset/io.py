@@ -15,9 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-class DatasetError(ValueError):
-    """A dataset file that cannot be read as the documented output format; the message names the file."""
+from alfredfc.errors import DatasetError
 
 
 def _temporary(path: Path) -> Path:

@@ -17,7 +17,8 @@ from torch.utils.data import Dataset
 
 from alfredfc.boxes import GEOMETRY_DIM
 from alfredfc.dataset.format import MANIFEST, PAIR_FIELDS, PAIRS, SAMPLE_FIELDS, SPLITS, load_region_array, samples_file
-from alfredfc.dataset.io import DatasetError, read_jsonl
+from alfredfc.dataset.io import read_jsonl
+from alfredfc.errors import DatasetError
 from alfredfc.model.inputs import Regions, SampleBatch, Text
 
 

@@ -16,11 +16,8 @@ import numpy as np
 
 from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
+from alfredfc.errors import DetectionDataError
 from alfredfc.stages.oracle import AUGMENTED_TRAJ, INSTANCE_MASKS, replay_files, visible_objects
-
-
-class DetectionDataError(ValueError):
-    """The root cannot give a detection set (no replayed episode, bad arguments); the message names the root."""
 
 
 @dataclass(frozen=True)

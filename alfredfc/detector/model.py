@@ -42,7 +42,8 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 
 from alfredfc.boxes import box_geometry
 from alfredfc.dataset.format import FEATURE_DIM
-from alfredfc.detector.weights import DetectorWeights, DetectorWeightsError, resolve_weights
+from alfredfc.detector.weights import DetectorWeights, resolve_weights
+from alfredfc.errors import DetectorWeightsError, RecipeError
 
 # "resnet50" is torchvision's fasterrcnn_resnet50_fpn (v1); the smaller ones are the same FasterRCNN (FPN, RPN,
 # TwoMLPHead with its 1024-d fc6) on a smaller ResNet, for detectors trained in minutes on a CPU (the demo).
@@ -261,7 +262,7 @@ def load_detector(config: DetectorConfig) -> RegionDetector:
     """Build the torchvision model with the config's sizes and thresholds and load its weights (never downloads)."""
     device = torch.device(config.device)
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
+        raise RecipeError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
     weights = resolve_weights(config.weights, config.classes, config.random_init)
     options = config.fasterrcnn_options()
     if weights.state_dict is None:

@@ -25,11 +25,12 @@ from tqdm import tqdm
 
 from alfredfc.alfred.types import ALFRED_TYPES
 from alfredfc.detector.model import DetectorConfig, detector_model
-from alfredfc.detector.weights import BACKGROUND, DetectorWeightsError, save_class_names
+from alfredfc.detector.weights import BACKGROUND, save_class_names
 from alfredfc.dataset.io import sha256_file, write_json_atomic
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 from alfredfc.recipe import recipe_dict
 from alfredfc.recipe.detector import DetectorTrainConfig, DetectorTrainRecipe
+from alfredfc.errors import DetectorTrainError, DetectorWeightsError
 
 WEIGHTS_FILE = "detector.pth"
 CLASSES_FILE = "detector.classes.txt"
@@ -37,10 +38,6 @@ RECIPE_FILE = "recipe.json"
 CHECKPOINT_FILE = "checkpoint.pt"
 LOG_FILE = "log.jsonl"
 PREDICTOR_PREFIX = "roi_heads.box_predictor."
-
-
-class DetectorTrainError(RuntimeError):
-    """Training cannot start or go on; the message names the file or setting."""
 
 
 @dataclass(frozen=True)

@@ -17,14 +17,11 @@ import torch
 from torchvision.models.detection import FasterRCNN_ResNet50_FPN_Weights
 
 from alfredfc.dataset.io import sha256_file
+from alfredfc.errors import DetectorWeightsError
 
 BACKGROUND = "__background__"
 CLASS_SCORE_KEY = "roi_heads.box_predictor.cls_score.weight"  # [num_classes, 1024] in every FasterRCNN state dict
 COCO_WEIGHTS = FasterRCNN_ResNet50_FPN_Weights.COCO_V1
-
-
-class DetectorWeightsError(Exception):
-    """The detector cannot be set up from what is on disk; the message says which file to put where."""
 
 
 @dataclass(frozen=True)

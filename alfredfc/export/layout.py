@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from alfredfc.errors import MissingExtraError
+
 CARD = "README.md"
 LICENSE = "LICENSE"
 DATA_DIR = "data"
@@ -44,10 +46,10 @@ def read_export(root: Path) -> dict:
 
 
 def require_hub() -> None:
-    """Raise a clear ImportError when the ``hub`` extra (datasets, pyarrow) that exports need is missing."""
+    """Raise a clear MissingExtraError (an ImportError) when the ``hub`` extra (datasets, pyarrow) is missing."""
     try:
         import datasets  # noqa: F401
         import pyarrow  # noqa: F401
     except ImportError as error:
-        raise ImportError(f"{error.name} is not installed; exports need the hub extra: "
+        raise MissingExtraError(f"{error.name} is not installed; exports need the hub extra: "
                           "pip install \"alfredfc[hub]\"") from None

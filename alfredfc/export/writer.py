@@ -22,6 +22,7 @@ from alfredfc.dataset.format import (FRAMES, MANIFEST, REGIONS, SAMPLE_FIELDS, S
                                      read_manifest)
 from alfredfc.dataset.io import file_checksums, sha256_file, write_bytes_atomic, write_json_atomic
 from alfredfc.dataset.loader import frame_context
+from alfredfc.errors import ExportError
 from alfredfc.export.card import render_card
 from alfredfc.export.layout import (CARD, DATA_DIR, EXPORT_FORMAT, EXPORT_FORMAT_VERSION, EXPORT_JSON, LICENSE,
                                     shard_name)
@@ -29,10 +30,6 @@ from alfredfc.export.schema import (CONTEXT_FIELDS, context_column, export_featu
                                     to_arrow)
 from alfredfc.inspect.resplit import refuse_if_corrupt
 from alfredfc.paths import ALFRED_LICENSE, DATASHEET
-
-
-class ExportError(ValueError):
-    """A build that cannot be exported, or a destination that cannot take the export; the message says which."""
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from alfredfc.dataset.io import (
     file_checksums, write_bytes_atomic, write_json_atomic, write_jsonl_atomic,
 )
 from alfredfc.inspect.validate import check_files
+from alfredfc.errors import DatasetError
 
 HISTORY_DIR = "history"
 SPLIT_STAGE = "samples"  # the rejects.jsonl stage that depends on the split
@@ -54,10 +55,10 @@ def _archive_previous(out: Path) -> Path:
 
 
 def refuse_if_corrupt(out: Path, action: str) -> None:
-    """ValueError naming the first file that fails the manifest's checksums (and how many do)."""
+    """DatasetError naming the first file that fails the manifest's checksums (and how many do)."""
     problems = check_files(out, read_manifest(out))
     if problems:
-        raise ValueError(f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else "")
+        raise DatasetError(f"{problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else "")
                          + f": refusing to {action} a dataset that fails its checksums; "
                            f"`alfredfc validate {out}` lists every problem")
 
@@ -66,7 +67,7 @@ def resplit(out: Path, seed: int, sizes: tuple[int, int, int] | None = None,
             group_by: str | None = None) -> tuple[SplitResult, Path]:
     """Re-split ``out`` in place; returns the new split and the folder the previous one was copied to.
 
-    A dataset whose files fail the manifest's checksums is refused (ValueError): re-signing it would launder the
+    A dataset whose files fail the manifest's checksums is refused (DatasetError): re-signing it would launder the
     corruption into a dataset that validates."""
     out = Path(out)
     refuse_if_corrupt(out, "re-split and re-sign")

@@ -15,6 +15,7 @@ import numpy as np
 
 from alfredfc.dataset.io import write_bytes_atomic
 from alfredfc.dataset.format import Contents, load_region_array
+from alfredfc.errors import DatasetError
 
 RED, ORANGE, BLUE = (0, 0, 255), (0, 165, 255), (255, 0, 0)  # OpenCV is BGR
 WHITE, BLACK = (255, 255, 255), (0, 0, 0)
@@ -52,7 +53,7 @@ def find_sample(contents: Contents, sample_id: str) -> dict:
     for row in contents.all_samples():
         if row["sample_id"] == sample_id:
             return row
-    raise KeyError(f"{contents.root}: no sample with sample_id {sample_id!r}")
+    raise DatasetError(f"{contents.root}: no sample with sample_id {sample_id!r}")
 
 
 def render_sample(contents: Contents, sample: dict, scale: int = 2, notes: tuple[str, ...] = ()) -> np.ndarray:

@@ -22,7 +22,8 @@ from alfredfc.stages.samples import NEGATIVE_KINDS, SampleConfig, sample_id, sam
 from alfredfc.dataset.format import (FEATURE_DTYPES, FRAMES, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS,
                                      SAMPLE_FIELDS, SPLITS, load_region_array, read_manifest, samples_file,
                                      signed_files)
-from alfredfc.dataset.io import DatasetError, file_checksums, read_jsonl
+from alfredfc.dataset.io import file_checksums, read_jsonl
+from alfredfc.errors import DatasetError
 from alfredfc.environment import version_differences
 
 IOU_TOLERANCE = 1e-4

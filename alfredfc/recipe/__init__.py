@@ -27,9 +27,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-
-class RecipeError(ValueError):
-    pass
+from alfredfc.errors import RecipeError
 
 
 def parse_section(section_class: type, table: object, where: str):

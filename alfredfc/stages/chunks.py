@@ -24,7 +24,7 @@ import numpy as np
 
 from alfredfc.dataset.format import REGIONS, WORK
 from alfredfc.dataset.io import file_checksums, sha256_file, to_json, write_bytes_atomic, write_json_atomic
-from alfredfc.stages.outdir import BuildError
+from alfredfc.errors import BuildError
 
 CHUNK_PAIRS = 16  # pairs per resumable unit of work
 DETECTOR = "detector.json"

@@ -9,20 +9,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from alfredfc.alfred.records import EpisodeError, PickPlacePair
+from alfredfc.alfred.records import PickPlacePair
 from alfredfc.alfred.walk import EpisodeScan
+from alfredfc.errors import EpisodeError, MaskUncertain
 from alfredfc.stages import oracle
 from alfredfc.recipe.build import RegionsConfig
 from alfredfc.stages.mask import MaskConfig, load_mask_inputs, mask_placed_object
 from alfredfc.stages.rejects import reject_line
-
-
-class MaskUncertain(EpisodeError):
-    """An estimated mask below ``mask.min_confidence``: the pair is rejected at stage 'mask' with its score."""
-
-    def __init__(self, confidence: float, message: str):
-        super().__init__("mask_uncertain", message)
-        self.confidence = confidence
 
 
 @dataclass(frozen=True, eq=False)

@@ -56,8 +56,9 @@ import numpy as np
 
 from alfredfc.alfred.files import decode_image, read_input
 from alfredfc.alfred.frames import frame_path, load_frame
-from alfredfc.alfred.records import EpisodeError, PickPlacePair
+from alfredfc.alfred.records import PickPlacePair
 from alfredfc.alfred.rle import decode_rle
+from alfredfc.errors import EpisodeError
 from alfredfc.recipe import check_choice
 
 FILLS = ("zeros", "mean", "inpaint")

@@ -14,9 +14,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from alfredfc.alfred.records import FRAME_SIZE, EpisodeError, PickPlacePair
+from alfredfc.alfred.records import FRAME_SIZE, PickPlacePair
 from alfredfc.alfred.rle import mask_box
 from alfredfc.alfred.trajectory import object_type
+from alfredfc.errors import EpisodeError
 from alfredfc.stages.mask import AUGMENTED_TRAJ, Replay, read_color_to_object_id, read_instance_mask
 from alfredfc.stages.mask import INSTANCE_MASKS_DIR as INSTANCE_MASKS
 

@@ -17,10 +17,7 @@ from pathlib import Path
 
 from alfredfc.dataset.format import ENTRIES, WORK, read_manifest
 from alfredfc.dataset.io import write_json_atomic
-
-
-class BuildError(RuntimeError):
-    """The build cannot start or go on (bad arguments, a foreign output folder, --strict with rejects)."""
+from alfredfc.errors import BuildError
 
 
 @contextmanager

@@ -33,12 +33,13 @@ from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.format import FORMAT_VERSION, PAIRS, REJECTS, read_manifest
 from alfredfc.dataset.io import read_jsonl, write_jsonl_atomic
 from alfredfc.detector.model import load_detector
+from alfredfc.errors import BuildError
 from alfredfc.recipe import recipe_dict
 from alfredfc.recipe.build import BuildRecipe
 from alfredfc.stages import assemble
 from alfredfc.stages.chunks import ChunkStore, partition
 from alfredfc.stages.mask import confidence_summary
-from alfredfc.stages.outdir import BuildError, claimed, finished_build_matches, prepare_out
+from alfredfc.stages.outdir import claimed, finished_build_matches, prepare_out
 from alfredfc.stages.regions import make_chunk
 from alfredfc.stages.rejects import BEYOND_LIMIT, check_strict, coverage_problems, reject_line, sample_rejects
 

@@ -6,7 +6,7 @@ from collections import Counter
 from collections.abc import Sequence
 
 from alfredfc.alfred.walk import EpisodeScan
-from alfredfc.stages.outdir import BuildError
+from alfredfc.errors import BuildError
 
 BEYOND_LIMIT = "beyond_limit"  # the reject reason of usable episodes left out by --limit (not a fault: --strict passes)
 PAIR_STAGES = ("scan", "extract", "mask")  # rejects of these stages never became pairs ('samples' ones are)

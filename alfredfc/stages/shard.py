@@ -16,10 +16,11 @@ from datetime import timedelta
 from pathlib import Path
 
 from alfredfc.dataset.format import WORK
+from alfredfc.errors import BuildError
 from alfredfc.recipe import parse_section
 from alfredfc.recipe.build import BuildRecipe
 from alfredfc.stages.chunks import ChunkStore
-from alfredfc.stages.outdir import BuildError, claimed, finished_build_matches, prepare_out
+from alfredfc.stages.outdir import claimed, finished_build_matches, prepare_out
 from alfredfc.stages.pipeline import (
     BuildRequest, BuildSummary, Shard, ShardSummary, build, build_key, finish_build, summary_from_manifest,
 )
