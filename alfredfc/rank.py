@@ -19,9 +19,10 @@ from alfredfc.dataset.format import PAIR_FIELDS, PAIRS
 from alfredfc.dataset.io import read_jsonl
 from alfredfc.dataset.loader import load_region_arrays
 from alfredfc.errors import DatasetError
-from alfredfc.model import ExtendedTDU, Regions
+from alfredfc.model import Regions
 from alfredfc.model.inputs import concat_regions, stack_rows
 from alfredfc.model.models import DESTINATION_MODE, TARGET_MODE
+from alfredfc.model.objective import context_for_modes
 from alfredfc.model.tokenizer import encode
 
 
@@ -80,7 +81,7 @@ def rank_scene(model, tokenizer, instruction: str, target_frame: Frame, destinat
     targets = as_regions(target_frame.features, target_frame.geometry, device)
     destinations = as_regions(destination_frame.features, destination_frame.geometry, device)
     m, n = len(target_frame.features), len(destination_frame.features)
-    if isinstance(model, ExtendedTDU):
+    if config.model_kind.scores_pairs:
         both = concat_regions(target_context, destination_context)
         pair_target = torch.arange(m * n, device=device) // n
         pair_destination = torch.arange(m * n, device=device) % n
@@ -94,8 +95,7 @@ def rank_scene(model, tokenizer, instruction: str, target_frame: Frame, destinat
         pair_p = torch.cat(scores).view(m, n).cpu().numpy()
         best = np.unravel_index(int(pair_p.argmax()), pair_p.shape)
         return Ranking(int(best[0]), int(best[1]), float(pair_p[best]), pair_p.max(1), pair_p.max(0), m * n)
-    if config.context == "both":
-        target_context = destination_context = concat_regions(target_context, destination_context)
+    target_context, destination_context = context_for_modes(target_context, destination_context, config.context)
     mode = torch.cat([torch.full((m,), TARGET_MODE), torch.full((n,), DESTINATION_MODE)]).to(device)
     candidates = stack_rows(targets, destinations)
     context = stack_rows(expand(target_context, m), expand(destination_context, n))

@@ -18,6 +18,9 @@ from alfredfc.boxes import box_iou
 from alfredfc.dataset.format import FRAMES, PAIR_FIELDS, REGIONS, SAMPLE_FIELDS, SPLITS, load_region_array, samples_file
 from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
+from alfredfc.paths import RECIPES_DIR
+from alfredfc.recipe import load_recipe
+from alfredfc.stages.negatives import POSITIVE_KIND, SAMPLE_KINDS
 from conftest import build_args
 
 
@@ -77,11 +80,12 @@ def test_build_writes_the_contract(built_dataset, synth_root):
                 assert s["target_iou"] >= 0.7
             if s["y_dest"]:
                 assert s["destination_iou"] >= 0.7
-            if s["negative_kind"] in ("region", "both"):  # the paper: a miss selected as the target candidate
+            if SAMPLE_KINDS[s["negative_kind"]].regions is None:  # the paper: a miss selected as the target candidate
                 assert s["target_iou"] <= 0.3 and s["destination_iou"] >= 0.7
             assert episode_split.setdefault(s["episode"], split) == split, "an episode is in two splits"
-    assert {s["negative_kind"] for lines in samples.values() for s in lines} == {"none", "region", "instruction",
-                                                                                 "both"}
+    shares = load_recipe(RECIPES_DIR / "demo.toml")["samples"]["negative_kinds"]
+    drawn = {kind for kind, share in shares.items() if share}
+    assert {s["negative_kind"] for lines in samples.values() for s in lines} == {POSITIVE_KIND.name, *drawn}
     for s in samples["test"]:
         assert s["episode"].startswith(("valid_seen/", "valid_unseen/"))
     for split in ("train", "val"):

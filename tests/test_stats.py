@@ -12,6 +12,7 @@ import pytest
 
 from alfredfc.cli import main
 from alfredfc.inspect.text import text_stats, words
+from alfredfc.stages.negatives import SAMPLE_KINDS
 
 
 def _lines(path: Path) -> list[dict]:
@@ -48,8 +49,7 @@ def test_stats_match_counts_recomputed_from_the_files(built_dataset, capsys):
         split = split_stats["split"]
         samples = _lines(built_dataset / "samples" / f"{split}.jsonl")
         assert stats["samples_per_split"][split] == split_stats["samples"] == len(samples)
-        assert split_stats["kinds"] == {k: sum(s["negative_kind"] == k for s in samples)
-                                        for k in ("none", "region", "instruction", "both")}
+        assert split_stats["kinds"] == {k: sum(s["negative_kind"] == k for s in samples) for k in SAMPLE_KINDS}
         split_pairs = [by_episode[e] for e in {s["episode"] for s in samples}]
         assert split_stats["image_pairs"] == len(split_pairs)
         assert split_stats["object_types"] == dict(Counter(p["object_type"] for p in split_pairs))

@@ -107,15 +107,18 @@ def format_shard_summary(summary) -> str:
 
 
 def format_summary(summary) -> str:
+    from alfredfc.stages.negatives import NEGATIVE_KINDS
+
+    widths = {kind: max(6, len(kind.column) + 1) for kind in NEGATIVE_KINDS}
     lines = [f"ALFRED-fc build in {summary.out}: {summary.pairs} image pairs"]
     if summary.resumed_chunks:
         lines.append(f"resumed: {summary.resumed_chunks} chunk(s) of earlier work reused")
-    lines.append(f"{'split':<6} {'samples':>8} {'pos':>6} {'neg':>6} {'region':>7} {'instr':>6} {'both':>6} "
-                 f"{'short':>6}")
+    lines.append(f"{'split':<6} {'samples':>8} {'pos':>6} {'neg':>6} "
+                 + "".join(f"{kind.column:>{width}} " for kind, width in widths.items()) + f"{'short':>6}")
     for split, counts in summary.counts.items():
         lines.append(f"{split:<6} {counts['samples']:>8} {counts['positives']:>6} {counts['negatives']:>6} "
-                     f"{counts['negative_region']:>7} {counts['negative_instruction']:>6} {counts['negative_both']:>6} "
-                     f"{summary.shortfalls[split]:>6}")
+                     + "".join(f"{counts[kind.count_key]:>{width}} " for kind, width in widths.items())
+                     + f"{summary.shortfalls[split]:>6}")
     recall = ", ".join(f"{frame} {share:.1%}" for frame, share in summary.recall.items())
     lines.append(f"ground truth found at IoU >= positive threshold: {recall}")
     if summary.masks:

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.inspect.stats import FRAMES, IOU_BIN_EDGES, NEGATIVE_KINDS, DatasetStats
+from alfredfc.inspect.stats import FRAMES, IOU_BIN_EDGES, DatasetStats
+from alfredfc.stages.negatives import SAMPLE_KINDS
 
 
 def _pyplot():
@@ -49,7 +50,7 @@ def plot_stats(stats: DatasetStats, directory: Path) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     splits = stats.splits
     written = [_grouped_bars(plt, directory / "samples_by_kind.png", "samples by negative kind",
-                             list(NEGATIVE_KINDS), {s.split: [s.kinds[k] for k in NEGATIVE_KINDS] for s in splits})]
+                             list(SAMPLE_KINDS), {s.split: [s.kinds[k] for k in SAMPLE_KINDS] for s in splits})]
     for field in ("object_types", "receptacle_types"):
         names = sorted({name for s in splits for name in getattr(s, field)})
         series = {s.split: [getattr(s, field).get(name, 0) for name in names] for s in splits}

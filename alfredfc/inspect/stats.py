@@ -14,9 +14,9 @@ import numpy as np
 
 from alfredfc.dataset.format import FRAMES, SPLITS, Contents, load_contents, load_region_array
 from alfredfc.stages.mask import confidence_summary, format_confidence_summary
+from alfredfc.stages.negatives import NEGATIVE_KINDS, POSITIVE_KIND, SAMPLE_KINDS
 from alfredfc.inspect.text import TextStats, text_stats
 
-NEGATIVE_KINDS = ("none", "region", "instruction", "both")  # "none" = a positive sample
 IOU_BIN_EDGES = tuple(round(0.1 * k, 1) for k in range(11))
 ALFRED_SOURCE_SPLITS = ("train", "valid_seen", "valid_unseen")
 
@@ -61,7 +61,7 @@ def _split_stats(split: str, samples: tuple[dict, ...], pairs: list[dict], iou: 
     return SplitStats(
         split=split,
         samples=len(samples),
-        kinds={kind: kinds.get(kind, 0) for kind in NEGATIVE_KINDS},
+        kinds={kind: kinds.get(kind, 0) for kind in SAMPLE_KINDS},
         image_pairs=len(pairs),
         object_types=_sorted_counts(pair["object_type"] for pair in pairs),
         receptacle_types=_sorted_counts(pair["receptacle_type"] for pair in pairs),
@@ -135,12 +135,12 @@ def format_stats(stats: DatasetStats) -> str:
     lines.append(f"pairs in no split      {stats.pairs_without_samples}")
     bins = " ".join(f"{low:.1f}" for low in IOU_BIN_EDGES[:-1])
     for split in stats.splits:
-        positives = split.kinds["none"]
+        positives = split.kinds[POSITIVE_KIND.name]
+        negatives = ", ".join(f"{kind.name} {split.kinds[kind.name]}" for kind in NEGATIVE_KINDS)
         lines += [
             "",
             f"[{split.split}] {split.samples} samples from {split.image_pairs} image pairs",
-            f"  positives {positives}, negatives {split.samples - positives} "
-            f"(region {split.kinds['region']}, instruction {split.kinds['instruction']}, both {split.kinds['both']})",
+            f"  positives {positives}, negatives {split.samples - positives} ({negatives})",
             f"  object types ({len(split.object_types)}): {_format_counts(split.object_types)}",
             f"  receptacle types ({len(split.receptacle_types)}): {_format_counts(split.receptacle_types)}",
             f"  mask methods: {_format_counts(split.mask_methods)}",

@@ -18,7 +18,8 @@ from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.boxes import box_iou
 from alfredfc.stages.label import region_labels
 from alfredfc.stages.mask import UNCERTAIN_POLICIES
-from alfredfc.stages.samples import NEGATIVE_KINDS, SampleConfig, sample_id, sample_labels
+from alfredfc.stages.negatives import SAMPLE_KINDS, negative_counts
+from alfredfc.stages.samples import SampleConfig, sample_id, sample_labels
 from alfredfc.dataset.format import (FEATURE_DTYPES, FRAMES, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS,
                                      SAMPLE_FIELDS, SPLITS, load_region_array, read_manifest, samples_file,
                                      signed_files)
@@ -271,18 +272,14 @@ def check_sample_row(where: str, split: str, row: dict, config: SampleConfig | N
 
 def _check_labels(where: str, row: dict, labels: dict[str, int], config: SampleConfig, pair: dict | None,
                   source: dict | None) -> list[str]:
-    """What each negative_kind means (see alfredfc.stages.samples) against the labels the IoUs give and, when the
-    image pair and the instruction's ``source`` pair are given, against their types (``sample_labels``)."""
+    """What each negative_kind means (its entry in alfredfc.stages.negatives) against the labels the IoUs give and,
+    when the image pair and the instruction's ``source`` pair are given, against their types (``sample_labels``)."""
     kind, own_instruction = row["negative_kind"], row["instruction_episode"] == row["episode"]
     region_pair = (labels["target"], labels["destination"])
-    if kind in ("none", "instruction"):
-        expected_regions = {(1, 1)}
-    elif kind in ("region", "both"):
-        expected_regions = set(config.region_sides())
-    else:
-        return [f"{where}: negative_kind {kind!r} is not one of none, region, instruction, both"]
+    if kind not in SAMPLE_KINDS:
+        return [f"{where}: negative_kind {kind!r} is not one of {', '.join(SAMPLE_KINDS)}"]
     problems = []
-    if region_pair not in expected_regions:
+    if region_pair not in SAMPLE_KINDS[kind].region_options(config.region_sides()):
         problems.append(f"{where}: a {kind!r} sample whose IoUs give region labels {region_pair} "
                         f"(samples.region_negative = {config.region_negative!r})")
     types = ""
@@ -301,7 +298,7 @@ def _check_labels(where: str, row: dict, labels: dict[str, int], config: SampleC
     if (row["y_targ"], row["y_dest"]) not in expected_y or row["y"] != int(row["y_targ"] and row["y_dest"]):
         problems.append(f"{where}: labels y_targ={row['y_targ']} y_dest={row['y_dest']} y={row['y']} do not fit "
                         f"a {kind!r} sample with IoUs {row['target_iou']:.3f}, {row['destination_iou']:.3f}{types}")
-    if own_instruction != (kind in ("none", "region")):
+    if own_instruction == SAMPLE_KINDS[kind].swaps_instruction:
         problems.append(f"{where}: a {kind!r} sample with instruction_episode {row['instruction_episode']}")
     return problems
 
@@ -344,10 +341,9 @@ def _check_counts(manifest: dict, samples: dict[str, list[dict]]) -> list[str]:
     problems = []
     for split in SPLITS:
         rows = [r for r in samples[split] if isinstance(r, dict)]
-        kinds = Counter(r.get("negative_kind") for r in rows)
         positives = sum(1 for r in rows if r.get("y") == 1)
         actual = {"samples": len(rows), "positives": positives, "negatives": len(rows) - positives,
-                  **{f"negative_{kind}": kinds.get(kind, 0) for kind in NEGATIVE_KINDS}}
+                  **negative_counts(r.get("negative_kind") for r in rows)}
         recorded = counts.get(split)
         if not isinstance(recorded, dict) or "samples" not in recorded:
             problems.append(f"manifest.json: counts[{split!r}] is not an object with 'samples'")

@@ -21,7 +21,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
 
-MODEL_KINDS = ("shefu", "tdu", "shefu-no-head", "shefu-no-tail")
+from alfredfc.model.kinds import MODEL_KINDS, ModelKind
+
 CONTEXT_POLICIES = ("active", "both")
 
 
@@ -29,9 +30,10 @@ CONTEXT_POLICIES = ("active", "both")
 class ModelConfig:
     """Sizes and the choices the paper leaves open (each one documented where it is used).
 
-    ``kind``: ``shefu`` (Switching Head and Tail), ``shefu-no-head`` (both candidate slots hold the active
-    candidate), ``shefu-no-tail`` (one shared head for both modes), ``tdu`` (extended TDU baseline: both candidates
-    at once, predicts y directly, plain UNITER encoder without funnel pooling).
+    ``kind``: a name of ``MODEL_KINDS`` (alfredfc.model.kinds): ``shefu`` (Switching Head and Tail),
+    ``shefu-no-head`` (both candidate slots hold the active candidate), ``shefu-no-tail`` (one shared head for both
+    modes), ``tdu`` (extended TDU baseline: both candidates at once, predicts y directly, plain UNITER encoder
+    without funnel pooling).
     """
 
     kind: str = "shefu"
@@ -66,8 +68,12 @@ class ModelConfig:
                 raise ValueError(f"layer {layer + 1}: width {width} is not divisible by {heads} heads")
 
     @property
+    def model_kind(self) -> ModelKind:
+        return MODEL_KINDS[self.kind]
+
+    @property
     def funnel(self) -> bool:
-        return self.kind != "tdu" and (self.pool_sequence or self.pool_width)
+        return self.model_kind.funnel and (self.pool_sequence or self.pool_width)
 
     def layer_width(self, layer: int) -> int:
         """The width of layer ``layer`` (0-based): halved per layer when the funnel pools widths."""

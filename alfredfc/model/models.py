@@ -68,16 +68,16 @@ class SHeFU(nn.Module):
 
     def __init__(self, config: ModelConfig):
         super().__init__()
-        if config.kind == "tdu":
-            raise ValueError("SHeFU takes a shefu* kind; use ExtendedTDU for 'tdu'")
+        if config.model_kind.scores_pairs:
+            raise ValueError(f"SHeFU takes a kind scored by modes; use ExtendedTDU for {config.kind!r}")
         self.config = config
         self.body = UniterBody(config)
         self.dropout = nn.Dropout(config.dropout)
         width = config.layer_width(config.layers - 1)
-        self.heads = nn.ModuleList(nn.Linear(width, 2) for _ in range(1 if config.kind == "shefu-no-tail" else 2))
+        self.heads = nn.ModuleList(nn.Linear(width, 2) for _ in range(2 if config.model_kind.switching_tail else 1))
 
     def forward(self, text: Text, mode: torch.Tensor, candidate: Regions, context: Regions) -> torch.Tensor:
-        target_slot, destination_slot = switching_head(mode, candidate, self.config.kind != "shefu-no-head")
+        target_slot, destination_slot = switching_head(mode, candidate, self.config.model_kind.switching_head)
         sentence = self.dropout(self.body(text, target_slot, destination_slot, context))
         if len(self.heads) == 1:
             return self.heads[0](sentence)
@@ -90,8 +90,8 @@ class ExtendedTDU(nn.Module):
 
     def __init__(self, config: ModelConfig):
         super().__init__()
-        if config.kind != "tdu":
-            raise ValueError(f"ExtendedTDU takes kind 'tdu', not {config.kind!r}")
+        if not config.model_kind.scores_pairs:
+            raise ValueError(f"ExtendedTDU takes a kind scored by pairs ('tdu'), not {config.kind!r}")
         self.config = config
         self.body = UniterBody(config)
         self.dropout = nn.Dropout(config.dropout)
@@ -102,7 +102,7 @@ class ExtendedTDU(nn.Module):
 
 
 def build_model(config: ModelConfig) -> nn.Module:
-    return ExtendedTDU(config) if config.kind == "tdu" else SHeFU(config)
+    return ExtendedTDU(config) if config.model_kind.scores_pairs else SHeFU(config)
 
 
 def count_parameters(model: nn.Module) -> int:

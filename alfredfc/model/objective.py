@@ -13,8 +13,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from alfredfc.model.inputs import SampleBatch, concat_regions, stack_rows
-from alfredfc.model.models import DESTINATION_MODE, TARGET_MODE, ExtendedTDU
+from alfredfc.model.inputs import Regions, SampleBatch, concat_regions, stack_rows
+from alfredfc.model.models import DESTINATION_MODE, TARGET_MODE
 
 
 @dataclass(frozen=True)
@@ -26,12 +26,13 @@ class Outputs:
     p_dest: torch.Tensor | None = None
 
 
-def context_for_modes(batch: SampleBatch, policy: str):
-    """Context regions of the target-mode rows and of the destination-mode rows."""
+def context_for_modes(target_context: Regions, destination_context: Regions, policy: str) -> tuple[Regions, Regions]:
+    """Context regions of the target-mode rows and of the destination-mode rows (``ModelConfig.context``): each
+    frame's own, or with "both" the two frames' together in both modes (training and ``rank`` alike)."""
     if policy == "both":
-        both = concat_regions(batch.target_context, batch.destination_context)
+        both = concat_regions(target_context, destination_context)
         return both, both
-    return batch.target_context, batch.destination_context
+    return target_context, destination_context
 
 
 def positive_probability(logits: torch.Tensor) -> torch.Tensor:
@@ -39,13 +40,14 @@ def positive_probability(logits: torch.Tensor) -> torch.Tensor:
 
 
 def compute_outputs(model: nn.Module, batch: SampleBatch, lambda_targ: float = 1.0, lambda_dest: float = 1.0) -> Outputs:
-    if isinstance(model, ExtendedTDU):
+    if model.config.model_kind.scores_pairs:
         context = concat_regions(batch.target_context, batch.destination_context)
         logits = model(batch.text, batch.target, batch.destination, context)
         p = positive_probability(logits)
         return Outputs(F.cross_entropy(logits.float(), batch.y), (p > 0.5).long(), p)
     size = batch.y.shape[0]
-    target_context, destination_context = context_for_modes(batch, model.config.context)
+    target_context, destination_context = context_for_modes(batch.target_context, batch.destination_context,
+                                                            model.config.context)
     mode = torch.cat([torch.full((size,), TARGET_MODE), torch.full((size,), DESTINATION_MODE)]).to(batch.y.device)
     logits = model(batch.text.repeat(2), mode, stack_rows(batch.target, batch.destination),
                    stack_rows(target_context, destination_context)).float()

@@ -2,8 +2,8 @@
 
 A sample is (instruction, target-frame region, destination-frame region) with labels ``y_targ``, ``y_dest`` and
 ``y = y_targ AND y_dest``. A positive takes an instruction of the pair's own episode and a positive region (IoU >=
-``positive_iou``) of each frame. A negative is made by one of the paper's three kinds, drawn at random with
-``negative_kinds`` proportions:
+``positive_iou``) of each frame. A negative is made by one of the kinds of ``alfredfc.stages.negatives`` (the
+paper's three), drawn at random with ``negative_kinds`` proportions:
 
 - ``region``: a region of the same frame with IoU <= ``negative_iou`` replaces the candidate ``region_negative``
   names: ``target`` (the paper's "selected as target object candidates"), ``destination``, or ``either`` (one of
@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from alfredfc.stages.label import POSITIVE, region_labels
+from alfredfc.stages.negatives import NEGATIVE_KINDS, POSITIVE_KIND, SampleKind
 from alfredfc.recipe import parse_section
 
-NEGATIVE_KINDS = ("region", "instruction", "both")
 REGION_NEGATIVE_SIDES = ("target", "destination", "either")
 INSTRUCTION_PARTNERS = ("other-type-pair", "disjoint-types")
 # how builds made negatives before region_negative and instruction_partners were recipe keys
@@ -105,17 +105,18 @@ class SampleConfig:
     balance_ratio: float = 1.0  # negatives per positive
     region_negative: str = "target"  # which candidate a region negative replaces (REGION_NEGATIVE_SIDES)
     instruction_partners: str = "other-type-pair"  # episodes a swapped instruction may come from
-    negative_kinds: Mapping[str, float] = field(
-        default_factory=lambda: {"region": 1 / 3, "instruction": 1 / 3, "both": 1 / 3}
+    negative_kinds: Mapping[str, float] = field(  # kind name -> proportion; equal by default
+        default_factory=lambda: {kind.name: 1 / len(NEGATIVE_KINDS) for kind in NEGATIVE_KINDS}
     )
 
     def __post_init__(self) -> None:
         if not 0 <= self.negative_iou < self.positive_iou <= 1:
             raise ValueError(f"need 0 <= negative_iou < positive_iou <= 1, "
                              f"got {self.negative_iou}, {self.positive_iou}")
-        unknown = sorted(set(self.negative_kinds) - set(NEGATIVE_KINDS))
+        names = tuple(kind.name for kind in NEGATIVE_KINDS)
+        unknown = sorted(set(self.negative_kinds) - set(names))
         if unknown or not self.negative_kinds:
-            raise ValueError(f"negative_kinds must be a non-empty subset of {NEGATIVE_KINDS}, got {unknown or '{}'}")
+            raise ValueError(f"negative_kinds must be a non-empty subset of {names}, got {unknown or '{}'}")
         if any(weight < 0 for weight in self.negative_kinds.values()) or sum(self.negative_kinds.values()) <= 0:
             raise ValueError(f"negative_kinds proportions must be >= 0 with a positive sum: "
                              f"{dict(self.negative_kinds)}")
@@ -128,7 +129,7 @@ class SampleConfig:
                              f"{', '.join(INSTRUCTION_PARTNERS)}")
 
     def region_sides(self) -> tuple[tuple[int, int], ...]:
-        """The (target, destination) region labels a region or both negative may have."""
+        """The (target, destination) region labels of a negative with one clear miss (``SampleKind.regions`` None)."""
         return {"target": ((0, 1),), "destination": ((1, 0),), "either": ((0, 1), (1, 0))}[self.region_negative]
 
     def partners(self, image_types: tuple[str, str], instruction_types: tuple[str, str]) -> bool:
@@ -183,8 +184,8 @@ def make_samples(pairs: Sequence[PairCandidates], split: str, size: int, config:
     slots = [(frame, repeat_idx, text) for frame in frames for repeat_idx, text in frame.pair.instructions]
     want_pos, want_neg = sample_quotas(size, config.balance_ratio)
     partners = _instruction_partners(frames, config)
-    kinds = [kind for kind in NEGATIVE_KINDS if config.negative_kinds.get(kind, 0) > 0]
-    weights = np.array([config.negative_kinds[kind] for kind in kinds], dtype=np.float64)
+    kinds = [kind for kind in NEGATIVE_KINDS if config.negative_kinds.get(kind.name, 0) > 0]
+    weights = np.array([config.negative_kinds[kind.name] for kind in kinds], dtype=np.float64)
     weights /= weights.sum()
 
     used: set[tuple[str, int, int]] = set()  # (instruction text, target row, destination row)
@@ -261,10 +262,10 @@ def _positive(frame: _LabelledPair, repeat_idx: int, text: str, split: str, used
     if choice is None:
         return None
     frame.positives_made[repeat_idx] = frame.positives_made.get(repeat_idx, 0) + 1
-    return _make_sample(frame, frame, repeat_idx, text, choice, (1, 1), "none", split, used)
+    return _make_sample(frame, frame, repeat_idx, text, choice, (1, 1), POSITIVE_KIND, split, used)
 
 
-def _any_negative(kinds: list[str], weights: np.ndarray, frame: _LabelledPair, repeat_idx: int, text: str,
+def _any_negative(kinds: list[SampleKind], weights: np.ndarray, frame: _LabelledPair, repeat_idx: int, text: str,
                   split: str, partners: dict, sides: tuple, used: set, rng: np.random.Generator) -> Sample | None:
     """A negative whose kind is drawn with ``weights``; the other kinds are tried when that one is used up."""
     for k in rng.choice(len(kinds), size=len(kinds), replace=False, p=weights):
@@ -274,20 +275,21 @@ def _any_negative(kinds: list[str], weights: np.ndarray, frame: _LabelledPair, r
     return None
 
 
-def _negative(kind: str, frame: _LabelledPair, repeat_idx: int, text: str, split: str,
+def _negative(kind: SampleKind, frame: _LabelledPair, repeat_idx: int, text: str, split: str,
               partners: dict, sides: tuple, used: set, rng: np.random.Generator) -> Sample | None:
     """A negative of ``kind`` that uses this slot's instruction, or None when none is left.
 
-    ``sides``: the region labels a region or both negative may have (one side replaced by a clear miss; with two
-    sides, tried in random order)."""
-    if kind == "region":
+    The image pair is the slot's own or, for a kind that swaps the instruction, a partner's (tried in random
+    order); the region labels are the kind's options (``sides``: the one-miss options, ``SampleConfig.region_sides``),
+    tried in random order when there are several."""
+    if not kind.swaps_instruction:
         images = [frame]
     else:
         candidates = partners.get(frame.types, [])
         images = [candidates[i] for i in rng.permutation(len(candidates))]
+    options = kind.region_options(sides)
     for image_pair in images:
-        # an instruction negative keeps both true regions; the others replace one side by a clear miss
-        label_options = [(1, 1)] if kind == "instruction" else [sides[i] for i in rng.permutation(len(sides))]
+        label_options = options if len(options) == 1 else [options[i] for i in rng.permutation(len(options))]
         for wanted in label_options:
             choice = _pick_regions(image_pair, wanted, text, used, rng)
             if choice is not None:
@@ -311,13 +313,13 @@ def _pick_regions(frame: _LabelledPair, wanted: tuple[int, int], text: str, used
 
 
 def _make_sample(image_pair: _LabelledPair, instruction_pair: _LabelledPair, repeat_idx: int, text: str,
-                 regions: tuple[tuple[int, float], tuple[int, float]], y: tuple[int, int], kind: str,
+                 regions: tuple[tuple[int, float], tuple[int, float]], y: tuple[int, int], kind: SampleKind,
                  split: str, used: set) -> Sample:
     (target_row, target_iou), (destination_row, destination_iou) = regions
     used.add((text, target_row, destination_row))
     episode, instruction_episode = image_pair.pair.episode, instruction_pair.pair.episode
     return Sample(
-        sample_id=sample_id(episode, repeat_idx, instruction_episode, target_row, destination_row, kind),
+        sample_id=sample_id(episode, repeat_idx, instruction_episode, target_row, destination_row, kind.name),
         split=split,
         episode=episode,
         repeat_idx=repeat_idx,
@@ -330,5 +332,5 @@ def _make_sample(image_pair: _LabelledPair, instruction_pair: _LabelledPair, rep
         y_targ=y[0],
         y_dest=y[1],
         y=int(y[0] and y[1]),
-        negative_kind=kind,
+        negative_kind=kind.name,
     )

@@ -11,14 +11,15 @@ fill keeps what exists and reports the shortfall; nothing is ever duplicated to 
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
+from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from alfredfc.dataset.format import SPLITS
-from alfredfc.stages.samples import NEGATIVE_KINDS, PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
+from alfredfc.stages.negatives import negative_counts
+from alfredfc.stages.samples import PairCandidates, Sample, SampleConfig, make_samples, sample_capacity
 
 GROUP_BY = ("episode", "scene")
 
@@ -109,13 +110,12 @@ def _val_groups(train_pool: list[tuple[str, list[PairCandidates]]], sizes: Mappi
 
 
 def _counts(samples: tuple[Sample, ...], pairs: list[PairCandidates]) -> dict[str, int]:
-    kinds = Counter(sample.negative_kind for sample in samples)
     positives = sum(sample.y for sample in samples)
     return {
         "samples": len(samples),
         "positives": positives,
         "negatives": len(samples) - positives,
-        **{f"negative_{kind}": kinds.get(kind, 0) for kind in NEGATIVE_KINDS},
+        **negative_counts(sample.negative_kind for sample in samples),
         "episodes": len({pair.episode for pair in pairs}),
         "pairs": len(pairs),
     }
