@@ -18,5 +18,6 @@ def _shipped(inside: str, top_level: str) -> Path:
 RECIPES_DIR = _shipped("recipes", "recipes")
 MANIFESTS_DIR = _shipped("manifests", "manifests")
 DEFAULT_RECIPE = RECIPES_DIR / "alfred-fc.toml"
+DEFAULT_TRAIN_RECIPE = RECIPES_DIR / "shefu.toml"
 DATASHEET = _shipped("datasheet/DATASHEET.md", "DATASHEET.md")  # the export's dataset card is made of it
 ALFRED_LICENSE = PACKAGE_DIR / "export" / "LICENSE-ALFRED"  # ALFRED's MIT notice, carried by every export

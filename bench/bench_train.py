@@ -11,7 +11,7 @@ import time
 import torch
 
 from alfredfc.model import ModelConfig, Regions, SampleBatch, Text, build_model, compute_outputs
-from alfredfc.train import autocast
+from alfredfc.training.predict import autocast
 
 PAPER_STEPS = 20000
 

@@ -12,7 +12,7 @@ import torch
 
 from alfredfc.cli import main
 from alfredfc.torchrun import Ranks
-from alfredfc.train import rank_slice
+from alfredfc.training.distributed import rank_slice
 from test_data import write_tiny_dataset
 
 pytestmark = pytest.mark.slow  # end-to-end: `pytest -m "not slow"` leaves this module out

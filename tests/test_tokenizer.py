@@ -10,7 +10,7 @@ from alfredfc.model.tokenizer import (BERT_VOCAB, BERT_VOCAB_PATH, BERT_VOCAB_SH
                                       load_tokenizer, prepare_vocabulary, sha256_of)
 from alfredfc.recipe import load_recipe
 from alfredfc.recipe.train import TrainRecipe
-from alfredfc.train import DEFAULT_TRAIN_RECIPE
+from alfredfc.paths import DEFAULT_TRAIN_RECIPE
 
 SHARED_VOCAB = Path(__file__).resolve().parents[2] / "shared" / "vocab" / "bert-base-uncased-vocab.txt"
 

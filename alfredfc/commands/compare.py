@@ -13,7 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from alfredfc.train import comparison_table
+    from alfredfc.training.results import comparison_table
 
     summaries = []
     for run_dir in args.run_dirs:

@@ -27,7 +27,9 @@ def run(args: argparse.Namespace) -> int:
     from alfredfc.dataset.format import load_contents
     from alfredfc.inspect.errors import TINY_AREA, write_error_analysis
     from alfredfc.metrics import COUNTS
-    from alfredfc.train import load_trained, mean_std, predict, prediction_summary, seed_dirs
+    from alfredfc.training.predict import predict, prediction_summary
+    from alfredfc.training.results import mean_std
+    from alfredfc.training.runs import load_trained, seed_dirs
 
     device = torch.device(args.device)
     accuracies = []

@@ -21,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from alfredfc.rank import rank_scene, scene_from_dataset
-    from alfredfc.train import load_trained, seed_dirs
+    from alfredfc.training.runs import load_trained, seed_dirs
 
     device = torch.device(args.device)
     model, tokenizer, _ = load_trained(seed_dirs(args.run_dir)[0], device)

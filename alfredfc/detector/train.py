@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import torch
 from tqdm import tqdm
 
 from alfredfc.alfred.types import ALFRED_TYPES
+from alfredfc.checkpoint import load_checkpoint, read_state_dict, save_atomic, save_checkpoint
 from alfredfc.detector.model import DetectorConfig, detector_model
 from alfredfc.detector.weights import BACKGROUND, save_class_names
 from alfredfc.dataset.io import sha256_file, write_json_atomic
@@ -101,7 +101,12 @@ def train_detector(request: TrainRequest) -> TrainSummary:
     model.to(device)
     optimizer = make_optimizer([p for p in model.parameters() if p.requires_grad], train)
     order = torch.Generator().manual_seed(recipe.seed)
-    step = _resume(out, model, optimizer, order)
+    checkpoint = load_checkpoint(out / CHECKPOINT_FILE, model, optimizer, DetectorTrainError)
+    step = 0
+    if checkpoint is not None:
+        torch.set_rng_state(checkpoint["torch_rng"])
+        order.set_state(checkpoint["order_rng"])
+        step = int(checkpoint["step"])
     resumed_at = step
     _truncate_log(out, step)
 
@@ -133,9 +138,10 @@ def train_detector(request: TrainRequest) -> TrainSummary:
             bar.update(1)
             bar.set_postfix(loss=f"{entry['loss']:.3f}")
             if step % train.checkpoint_every == 0 or step == iterations:
-                _save_checkpoint(out, model, optimizer, order, step)
+                save_checkpoint(out / CHECKPOINT_FILE, model, optimizer, torch.tensor(step),
+                                torch_rng=torch.get_rng_state(), order_rng=order.get_state())
     bar.close()
-    _save_atomic({k: v.detach().cpu() for k, v in model.state_dict().items()}, out / WEIGHTS_FILE)
+    save_atomic({k: v.detach().cpu() for k, v in model.state_dict().items()}, out / WEIGHTS_FILE)
     (out / CHECKPOINT_FILE).unlink()
     return TrainSummary(out, out / WEIGHTS_FILE, out / CLASSES_FILE, len(frames), step, resumed_at,
                         *_loss_ends(out), time.perf_counter() - started)
@@ -160,14 +166,9 @@ def load_start_weights(model: torch.nn.Module, path: Path) -> list[str]:
 
     Returns the names of the tensors not taken from the file.
     """
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise DetectorWeightsError(f"{path}: start weights file not found") from None
-    except Exception as error:  # torch raises several unrelated types for unreadable or unsafe files
-        raise DetectorWeightsError(f"{path}: not a torch state dict loadable with weights_only=True ({error})")
-    if not isinstance(state, Mapping) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise DetectorWeightsError(f"{path}: expected a plain state dict (name -> tensor)")
+    if not path.is_file():
+        raise DetectorWeightsError(f"{path}: start weights file not found")
+    state = read_state_dict(path, DetectorWeightsError)
     own = model.state_dict()
     taken = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
     skipped = sorted(set(own) - set(taken))
@@ -217,32 +218,6 @@ def _prepare_out(out: Path, stamp: dict, force: bool) -> None:
     for name in (WEIGHTS_FILE, CLASSES_FILE, CHECKPOINT_FILE, LOG_FILE):
         (out / name).unlink(missing_ok=True)
     write_json_atomic(path, stamp)
-
-
-def _save_checkpoint(out: Path, model, optimizer, order: torch.Generator, step: int) -> None:
-    _save_atomic({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": torch.tensor(step),
-                  "torch_rng": torch.get_rng_state(), "order_rng": order.get_state()}, out / CHECKPOINT_FILE)
-
-
-def _resume(out: Path, model, optimizer, order: torch.Generator) -> int:
-    path = out / CHECKPOINT_FILE
-    if not path.is_file():
-        return 0
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-        model.load_state_dict(checkpoint["model"])
-        optimizer.load_state_dict(checkpoint["optimizer"])
-    except Exception as error:  # a truncated or foreign file: say which, do not guess
-        raise DetectorTrainError(f"{path}: cannot resume from this checkpoint ({error}); delete it to start over")
-    torch.set_rng_state(checkpoint["torch_rng"])
-    order.set_state(checkpoint["order_rng"])
-    return int(checkpoint["step"])
-
-
-def _save_atomic(value, path: Path) -> None:
-    partial = path.with_name(path.name + ".tmp")
-    torch.save(value, partial)
-    partial.replace(path)
 
 
 def _loss_ends(out: Path) -> tuple[float, float]:

@@ -16,6 +16,7 @@ from pathlib import Path
 import torch
 from torchvision.models.detection import FasterRCNN_ResNet50_FPN_Weights
 
+from alfredfc.checkpoint import read_state_dict
 from alfredfc.dataset.io import sha256_file
 from alfredfc.errors import DetectorWeightsError
 
@@ -103,15 +104,7 @@ def resolve_weights(weights: Path | None, classes: Path | None, random_init: boo
 
 
 def _read_state_dict(path: Path, num_classes: int) -> Mapping[str, torch.Tensor]:
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises several unrelated types for unreadable or unsafe files
-        raise DetectorWeightsError(f"{path}: not a torch state dict loadable with weights_only=True ({error})")
-    if not isinstance(state, Mapping) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise DetectorWeightsError(
-            f"{path}: expected a plain state dict (name -> tensor); for a training checkpoint save "
-            "checkpoint['model'] on its own"
-        )
+    state = read_state_dict(path, DetectorWeightsError)
     if CLASS_SCORE_KEY not in state:
         raise DetectorWeightsError(f"{path}: not a Faster R-CNN state dict (no {CLASS_SCORE_KEY})")
     found = state[CLASS_SCORE_KEY].shape[0]

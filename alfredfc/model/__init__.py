@@ -1,4 +1,4 @@
-"""SHeFU and the extended-TDU baseline as torch modules; the training app is ``alfredfc.train``."""
+"""SHeFU and the extended-TDU baseline as torch modules; training and inference on a dataset are ``alfredfc.training``."""
 
 from alfredfc.model.config import ModelConfig
 from alfredfc.model.kinds import MODEL_KINDS, ModelKind

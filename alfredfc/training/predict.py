@@ -1,0 +1,55 @@
+"""Score a split with a model: every sample's prediction, the mean loss, accuracy and TP / TN / FP / FN."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import torch
+from torch.utils.data import DataLoader
+
+from alfredfc.dataset.loader import collate
+from alfredfc.metrics import Prediction, confusion_counts
+from alfredfc.model import compute_outputs
+from alfredfc.model.tokenizer import encode
+
+
+def make_tokenize(tokenizer):
+    return partial(encode, tokenizer)
+
+
+def loader(dataset, tokenizer, batch_size: int) -> DataLoader:
+    return DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=partial(collate, tokenize=make_tokenize(tokenizer)))
+
+
+def autocast(device: torch.device):
+    return torch.autocast("cuda", dtype=torch.bfloat16, enabled=device.type == "cuda")
+
+
+@torch.no_grad()
+def predict(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> tuple[list[Prediction], float]:
+    """Every sample's prediction over a split and the mean loss (the model is left in eval mode)."""
+    model.eval()
+    predictions, loss_sum = [], 0.0
+    for batch in loader(dataset, tokenizer, batch_size):
+        batch = batch.to(device)
+        with autocast(device):
+            outputs = compute_outputs(model, batch)
+        loss_sum += float(outputs.loss) * len(batch.y)
+        size = len(batch.y)
+        ids = [dataset.samples[i]["sample_id"] for i in range(len(predictions), len(predictions) + size)]
+        per_mode = [[None] * size] * 2 if outputs.p_targ is None else [outputs.p_targ.tolist(), outputs.p_dest.tolist()]
+        predictions += [Prediction(*fields) for fields in zip(
+            ids, batch.y_targ.tolist(), batch.y_dest.tolist(), batch.y.tolist(), outputs.p.tolist(),
+            outputs.y_hat.tolist(), *per_mode)]
+    return predictions, loss_sum / len(predictions)
+
+
+def evaluate(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> dict:
+    """Accuracy on y, mean loss and the TP / TN / FP / FN counts over a split."""
+    return prediction_summary(*predict(model, dataset, tokenizer, device, batch_size))
+
+
+def prediction_summary(predictions: list[Prediction], loss: float) -> dict:
+    correct = sum(p.y_hat == p.y for p in predictions)
+    return {"accuracy": correct / len(predictions), "loss": loss, "samples": len(predictions),
+            "confusion": confusion_counts(predictions)}

@@ -1,0 +1,183 @@
+"""The trainer: one model kind on a built ALFRED-fc dataset, one seed after another (files: alfredfc.training.runs).
+
+Accuracy is on y = y_targ AND y_dest. Under torchrun (alfredfc.training.distributed) every rank evaluates the whole
+validation split (the same model, the same numbers, no waiting), and only rank 0 writes files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch import nn
+from tqdm import tqdm
+
+from alfredfc.checkpoint import load_checkpoint, read_state_dict, save_atomic, save_checkpoint
+from alfredfc.dataset.loader import collate, open_split
+from alfredfc.errors import TrainError
+from alfredfc.model import ModelConfig, build_model, compute_outputs, count_parameters
+from alfredfc.torchrun import Ranks
+from alfredfc.training.distributed import init_torchrun, mean_over_ranks, rank_slice
+from alfredfc.training.predict import autocast, evaluate, make_tokenize
+from alfredfc.training.results import summarise
+from alfredfc.training.runs import TrainConfig, prepare_seed_dir
+
+
+class ShuffledLabels(torch.utils.data.Dataset):
+    """The control: each item keeps its inputs but takes the labels of a randomly chosen other item."""
+
+    def __init__(self, dataset, seed: int):
+        self.dataset = dataset
+        self.source = torch.randperm(len(dataset), generator=torch.Generator().manual_seed(seed)).tolist()
+
+    def __len__(self):
+        return len(self.dataset)
+
+    def __getitem__(self, index):
+        labels = self.dataset.samples[self.source[index]]
+        return dataclasses.replace(self.dataset[index], y_targ=int(labels["y_targ"]), y_dest=int(labels["y_dest"]),
+                                   y=int(labels["y"]))
+
+
+def batch_indices(step: int, batch_size: int, size: int, seed: int) -> list[int]:
+    """The samples of a training step: consecutive slices of one seeded permutation per epoch, so the order is a
+    function of (seed, step) and a resumed run sees the batches the uninterrupted one would have."""
+    indices = []
+    for position in range(step * batch_size, (step + 1) * batch_size):
+        epoch, offset = divmod(position, size)
+        order = torch.randperm(size, generator=torch.Generator().manual_seed(seed * 1_000_003 + epoch))
+        indices.append(int(order[offset]))
+    return indices
+
+
+def write_curve(history: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [h["step"] for h in history]
+    figure, loss_axis = plt.subplots(figsize=(6, 4))
+    loss_axis.plot(steps, [h["train_loss"] for h in history], "o-", label="train loss")
+    loss_axis.plot(steps, [h["val_loss"] for h in history], "s-", label="val loss")
+    loss_axis.set_xlabel("step")
+    loss_axis.set_ylabel("loss")
+    accuracy_axis = loss_axis.twinx()
+    accuracy_axis.plot(steps, [h["val_accuracy"] for h in history], "^-", color="tab:green", label="val accuracy")
+    accuracy_axis.set_ylabel("val accuracy")
+    figure.legend(loc="upper right")
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+class TrainingObjective(nn.Module):
+    """The model with its loss, so that DistributedDataParallel's forward (which arms its gradient all-reduce)
+    covers the whole training step."""
+
+    def __init__(self, model: nn.Module, lambda_targ: float, lambda_dest: float):
+        super().__init__()
+        self.model, self.lambda_targ, self.lambda_dest = model, lambda_targ, lambda_dest
+
+    def forward(self, batch):
+        return compute_outputs(self.model, batch, self.lambda_targ, self.lambda_dest)
+
+
+def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks: Ranks = Ranks()) -> dict | None:
+    """Train one seed; returns its metrics (None on ranks other than 0, which write nothing)."""
+    train_cfg = config.recipe["train"]
+    if ranks.rank == 0:
+        seed_dir.mkdir(parents=True, exist_ok=True)
+        stored, tokenizer = prepare_seed_dir(config, seed_dir)
+    if ranks.world > 1:
+        dist.barrier()  # config.json and vocab.txt are written
+    if ranks.rank != 0:
+        stored, tokenizer = prepare_seed_dir(config, seed_dir)
+    model_config = ModelConfig.from_dict(stored["model"])
+    torch.manual_seed(config.seed)
+    model = build_model(model_config).to(device)
+    parameters = count_parameters(model)
+    optimizer = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], betas=(train_cfg["beta1"], train_cfg["beta2"]))
+    K = model_config.context_regions
+    train_set = open_split(config.data, "train", K)
+    if config.shuffle_labels:
+        train_set = ShuffledLabels(train_set, config.seed)
+    val_set = open_split(config.data, "val", K)
+    step, history = 0, []
+    last_path = seed_dir / "last.pt"
+    state = load_checkpoint(last_path, model, optimizer, TrainError)
+    if state is not None:
+        torch.set_rng_state(state["rng"])
+        step, history = int(state["step"]), list(state["history"])
+    tokenize = make_tokenize(tokenizer)
+    print(f"{config.kind} seed {config.seed}: {parameters:,} trainable parameters, starting at step {step}",
+          file=sys.stderr)
+    objective = TrainingObjective(model, train_cfg["lambda_targ"], train_cfg["lambda_dest"])
+    if ranks.world > 1:
+        objective = nn.parallel.DistributedDataParallel(objective,
+                                                        device_ids=[device.index] if device.type == "cuda" else None)
+    losses = []
+    bar = tqdm(total=train_cfg["steps"], initial=step, desc=f"{config.kind} seed {config.seed}",
+               disable=None if ranks.rank == 0 else True)
+    while step < train_cfg["steps"]:
+        model.train()
+        indices = batch_indices(step, train_cfg["batch_size"], len(train_set), config.seed)
+        items = [train_set[i] for i in rank_slice(indices, ranks)]
+        batch = collate(items, tokenize).to(device)
+        with autocast(device):
+            outputs = objective(batch)
+        optimizer.zero_grad(set_to_none=True)
+        outputs.loss.backward()
+        optimizer.step()
+        losses.append(float(outputs.loss.detach()))
+        step += 1
+        bar.update(1)
+        if step % train_cfg["eval_every"] == 0 or step == train_cfg["steps"]:
+            val = evaluate(model, val_set, tokenizer, device, train_cfg["eval_batch_size"])
+            best = max((h["val_accuracy"] for h in history), default=-1.0)
+            history.append({"step": step, "train_loss": mean_over_ranks(sum(losses) / max(len(losses), 1), ranks),
+                            "val_loss": val["loss"], "val_accuracy": val["accuracy"]})
+            losses = []
+            if ranks.rank == 0 and val["accuracy"] > best:
+                save_atomic(model.state_dict(), seed_dir / "best.pt")
+            if ranks.rank == 0:
+                save_checkpoint(last_path, model, optimizer, step, rng=torch.get_rng_state(), history=history)
+            bar.set_postfix(val_acc=f"{val['accuracy']:.3f}")
+    bar.close()
+    if ranks.rank != 0:
+        return None
+    best_entry = max(history, key=lambda h: h["val_accuracy"])  # first of equal maxima = the saved best.pt
+    model.load_state_dict(read_state_dict(seed_dir / "best.pt", TrainError))
+    test = evaluate(model, open_split(config.data, "test", K), tokenizer, device,
+                    train_cfg["eval_batch_size"])
+    metrics = {"model": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels,
+               "parameters": parameters, "best_step": best_entry["step"], "val_accuracy": best_entry["val_accuracy"],
+               "test_accuracy": test["accuracy"], "test_samples": test["samples"],
+               "test_confusion": test["confusion"], "history": history}
+    (seed_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    write_curve(history, seed_dir / "curve.png")
+    return metrics
+
+
+def train_run(configs: list[TrainConfig], run_dir: Path, device_name: str) -> dict | None:
+    """Train each seed's config into ``run_dir/seed-<s>`` (under torchrun: every rank) and write
+    ``run_dir/summary.json``; returns that summary (None on ranks other than 0)."""
+    if device_name == "cuda" and not torch.cuda.is_available():
+        raise TrainError("--device cuda: no CUDA device is available")
+    ranks, device = init_torchrun(device_name)
+    try:
+        runs = [train_seed(config, run_dir / f"seed-{config.seed}", device, ranks) for config in configs]
+        if ranks.world > 1:
+            dist.barrier()  # rank 0 tests and writes last: a rank leaving gloo early aborts its process
+    finally:
+        if ranks.world > 1:
+            dist.destroy_process_group()
+    if ranks.rank != 0:
+        return None
+    summary = summarise(configs[0].kind, runs)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
