@@ -88,3 +88,21 @@ def test_default_is_five_seeds_and_compare_prints_p_value_and_counts(tiny, tmp_p
     assert len(shefu_counts) == 4 and tdu_counts[:3] == ["-", "-", "-"]  # the baseline has no per-mode output
     samples = summaries["shefu"]["test_confusion"][0]["sample"]
     assert sum(float(v) for v in shefu_counts[3].split("/")) == pytest.approx(sum(samples.values()))
+
+
+def test_cli_errors_are_one_line_and_exit_1(tiny, tmp_path, capsys):
+    """The CLI's one handler: an AlfredfcError or OSError prints `alfredfc COMMAND: error: MESSAGE`, exit 1."""
+    assert main(["compare", str(tmp_path)]) == 1
+    assert capsys.readouterr().err == f"alfredfc compare: error: {tmp_path / 'summary.json'}: not found; train that " \
+                                      "run first\n"
+    assert main(["detector", "eval", "--alfred-root", str(tmp_path), "--weights", str(tmp_path / "w.pth")]) == 1
+    error = capsys.readouterr().err
+    assert error.startswith("alfredfc detector eval: error: ") and error.count("\n") == 1, error
+    run = tmp_path / "run"
+    assert main(["train", str(tiny), "--run-dir", str(run), "--steps", "2", *TINY_FLAGS, "--eval-every", "1"]) == 0
+    last = run / "seed-0" / "last.pt"
+    last.write_bytes(last.read_bytes()[:100])  # a checkpoint cut short (the shared resume refuses it)
+    capsys.readouterr()
+    assert main(["train", str(tiny), "--run-dir", str(run), "--steps", "3", *TINY_FLAGS, "--eval-every", "1"]) == 1
+    error = capsys.readouterr().err
+    assert error.startswith(f"alfredfc train: error: {last}: cannot resume from this checkpoint"), error
