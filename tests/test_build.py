@@ -20,6 +20,7 @@ from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.cli import main
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe import load_recipe
+from alfredfc.recipe.build import BuildRecipe
 from alfredfc.stages.negatives import POSITIVE_KIND, SAMPLE_KINDS
 from conftest import build_args
 
@@ -83,7 +84,7 @@ def test_build_writes_the_contract(built_dataset, synth_root):
             if SAMPLE_KINDS[s["negative_kind"]].regions is None:  # the paper: a miss selected as the target candidate
                 assert s["target_iou"] <= 0.3 and s["destination_iou"] >= 0.7
             assert episode_split.setdefault(s["episode"], split) == split, "an episode is in two splits"
-    shares = load_recipe(RECIPES_DIR / "demo.toml")["samples"]["negative_kinds"]
+    shares = load_recipe(RECIPES_DIR / "demo.toml", BuildRecipe).samples.negative_kinds
     drawn = {kind for kind, share in shares.items() if share}
     assert {s["negative_kind"] for lines in samples.values() for s in lines} == {POSITIVE_KIND.name, *drawn}
     for s in samples["test"]:
