@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_recipe_arguments(train, TRAIN_RECIPE, TRAIN_FLAGS)
     train.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice)")
     train.add_argument("--force", action="store_true", help="start over in an --out that holds another run")
-    train.set_defaults(run_detector=run_train)
+    train.set_defaults(run_detector=run_train, command_prog=train.prog)
 
     evaluate = sub.add_parser("eval", help="COCO mAP and the pairs' box recall at IoU >= 0.7, per split",
                               description="Evaluate detector weights on an ALFRED root.")
@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     evaluate.add_argument("--device", help="cpu or cuda")
     evaluate.add_argument("--threads", type=int)
     evaluate.add_argument("--json", type=Path, help="also write the figures to this JSON file")
-    evaluate.set_defaults(run_detector=run_eval)
+    evaluate.set_defaults(run_detector=run_eval, command_prog=evaluate.prog)
 
 
 def run(args: argparse.Namespace) -> int:
