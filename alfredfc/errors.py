@@ -49,6 +49,10 @@ class TrainError(AlfredfcError, ValueError):
     over the torchrun processes, no CUDA device)."""
 
 
+class AlfredRootError(AlfredfcError, ValueError):
+    """An ALFRED root, or a choice of its splits, that cannot be walked; the message names the root or split."""
+
+
 class EpisodeError(AlfredfcError):
     """An episode that cannot be used: ``reason`` is a stable code for reports, the message says why.
 

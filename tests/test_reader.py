@@ -18,7 +18,8 @@ from alfredfc.alfred.rle import decode_rle
 from alfredfc.alfred.summary import scan_record
 from alfredfc.alfred.trajectory import object_type, read_episode
 from alfredfc.alfred.walk import ALL_SPLITS, find_split_dirs, walk_episodes
-from alfredfc.errors import EpisodeError
+from alfredfc.cli import main
+from alfredfc.errors import AlfredRootError, EpisodeError
 
 REAL_ROOT = Path(__file__).resolve().parents[2] / "shared" / "alfred" / "json_2.1.0"
 needs_real = pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="../shared/alfred/json_2.1.0 is not here")
@@ -194,6 +195,15 @@ def test_find_split_dirs_accepts_the_folder_or_its_parent(tmp_path):
     assert find_split_dirs(tmp_path)["train"] == tmp_path / "full_2.1.0" / "train"  # the one with frames wins
     with pytest.raises(FileNotFoundError, match=str(tmp_path / "json_2.1.0" / "train")):
         find_split_dirs(tmp_path / "json_2.1.0" / "train")
+
+
+def test_an_unknown_split_is_a_one_line_error(tmp_path, capsys):
+    (tmp_path / "json_2.1.0" / "train").mkdir(parents=True)
+    with pytest.raises(AlfredRootError, match=r"unknown ALFRED split\(s\) \['bogus'\]"):
+        list(walk_episodes(tmp_path, ("train", "bogus")))
+    assert main(["detector", "train", "--alfred-root", str(tmp_path), "--out", str(tmp_path / "det"),
+                 "--splits", "bogus"]) == 1
+    assert capsys.readouterr().err.startswith("alfredfc detector train: error: unknown ALFRED split(s) ['bogus']")
 
 
 def test_walk_reports_every_episode_with_a_reason(tmp_path):

@@ -28,7 +28,7 @@ from alfredfc.alfred.frames import frame_path, frames_dir, load_frame
 from alfredfc.alfred.pairs import find_pair
 from alfredfc.alfred.records import Episode, PickPlacePair
 from alfredfc.alfred.trajectory import parse_episode
-from alfredfc.errors import EpisodeError
+from alfredfc.errors import AlfredRootError, EpisodeError
 
 TRAIN_VALID_SPLITS = ("train", "valid_seen", "valid_unseen")
 TEST_SPLITS = ("tests_seen", "tests_unseen")
@@ -91,7 +91,7 @@ def walk_episodes(
     """
     unknown = sorted(set(splits) - set(ALL_SPLITS))
     if unknown:
-        raise ValueError(f"unknown ALFRED split(s) {unknown}; known: {list(ALL_SPLITS)}")
+        raise AlfredRootError(f"unknown ALFRED split(s) {unknown}; known: {list(ALL_SPLITS)}")
     split_dirs = find_split_dirs(root)
     inside = None if follow_external_symlinks else Path(os.path.realpath(root))
     candidates = sorted(

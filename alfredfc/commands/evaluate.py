@@ -23,8 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from alfredfc.dataset.loader import is_export, open_split
     from alfredfc.dataset.format import load_contents
+    from alfredfc.dataset.loader import is_export, open_split
+    from alfredfc.errors import DatasetError
     from alfredfc.inspect.errors import TINY_AREA, write_error_analysis
     from alfredfc.metrics import COUNTS
     from alfredfc.training.predict import predict, prediction_summary
@@ -37,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         model, tokenizer, stored = load_trained(seed_dir, device)
         data = args.data or Path(stored["data"])
         if args.errors and is_export(data):
-            raise ValueError(f"{data}: an export has no frames to draw; give --data the build folder for --errors")
+            raise DatasetError(f"{data}: an export has no frames to draw; give --data the build folder for --errors")
         predictions, loss = predict(model, open_split(data, args.split, model.config.context_regions), tokenizer,
                                     device)
         result = prediction_summary(predictions, loss)
