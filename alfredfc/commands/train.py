@@ -46,7 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from alfredfc.recipe import recipe_dict
     from alfredfc.recipe.flags import recipe_from_args
     from alfredfc.recipe.train import TrainRecipe
     from alfredfc.training.results import format_summary
@@ -55,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    recipe = recipe_dict(recipe_from_args(args, TrainRecipe, RECIPE_FLAGS))
+    recipe = recipe_from_args(args, TrainRecipe, RECIPE_FLAGS)
     configs = [TrainConfig(str(args.data), args.model, seed, args.shuffle_labels, recipe)
                for seed in range(args.seed, args.seed + args.seeds)]
     summary = train_run(configs, args.run_dir or Path("runs") / args.model, args.device)

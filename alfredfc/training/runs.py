@@ -19,6 +19,8 @@ from alfredfc.dataset.loader import identity_file, split_instructions
 from alfredfc.errors import TrainError
 from alfredfc.model import ModelConfig, build_model
 from alfredfc.model.tokenizer import load_tokenizer, prepare_vocabulary, sha256_of
+from alfredfc.recipe import recipe_dict
+from alfredfc.recipe.train import TrainRecipe
 
 
 @dataclass(frozen=True)
@@ -29,7 +31,7 @@ class TrainConfig:
     kind: str
     seed: int
     shuffle_labels: bool  # the control: train labels permuted across samples, evaluation labels untouched
-    recipe: dict  # effective recipe: [model], [train], [tokenizer]
+    recipe: TrainRecipe  # the effective recipe: [model], [train], [tokenizer]
 
 
 def without_steps(identity: dict) -> dict:
@@ -40,28 +42,29 @@ def without_steps(identity: dict) -> dict:
 
 def prepare_seed_dir(config: TrainConfig, seed_dir: Path) -> tuple[dict, object]:
     """Write (or, on resume, check) config.json and vocab.txt; return the stored config and the tokenizer."""
-    recipe = config.recipe
+    recipe, tokens = config.recipe, config.recipe.tokenizer
     stored_path = seed_dir / "config.json"
     data = Path(config.data)
     manifest = identity_file(data)
     identity = {
-        "kind": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels, "recipe": recipe,
+        "kind": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels,
+        "recipe": recipe_dict(recipe),
         "data": str(data.resolve()), "manifest_sha256": sha256_of(manifest) if manifest.is_file() else None,
     }
     if stored_path.is_file():
         stored = json.loads(stored_path.read_text())
         if without_steps({k: stored.get(k) for k in identity}) != without_steps(identity):
             raise TrainError(f"{stored_path}: the run there has another configuration; use another --run-dir")
-        if stored["recipe"] != recipe:  # a resume may raise train.steps (other ranks read, never rewrite, it)
-            stored["recipe"] = recipe
+        if stored["recipe"] != identity["recipe"]:  # a resume may raise train.steps (other ranks read, never write)
+            stored["recipe"] = identity["recipe"]
             stored_path.write_text(json.dumps(stored, indent=1))
-        tokenizer = load_tokenizer(seed_dir / "vocab.txt", recipe["model"]["max_tokens"],
-                                   recipe["tokenizer"]["lowercase"], stored["vocab_sha256"])
+        tokenizer = load_tokenizer(seed_dir / "vocab.txt", recipe.model.max_tokens, tokens.lowercase,
+                                   stored["vocab_sha256"])
         return stored, tokenizer
-    vocab_path = prepare_vocabulary(seed_dir, split_instructions(data, "train"), recipe["tokenizer"]["vocab"],
-                                    recipe["tokenizer"]["vocab_size"], recipe["tokenizer"]["lowercase"])
-    tokenizer = load_tokenizer(vocab_path, recipe["model"]["max_tokens"], recipe["tokenizer"]["lowercase"])
-    model_config = ModelConfig.from_dict({**recipe["model"], "kind": config.kind,
+    vocab_path = prepare_vocabulary(seed_dir, split_instructions(data, "train"), tokens.vocab, tokens.vocab_size,
+                                    tokens.lowercase)
+    tokenizer = load_tokenizer(vocab_path, recipe.model.max_tokens, tokens.lowercase)
+    model_config = ModelConfig.from_dict({**identity["recipe"]["model"], "kind": config.kind,
                                           "vocab_size": tokenizer.get_vocab_size()})
     stored = {**identity, "model": model_config.to_dict(), "vocab_sha256": sha256_of(vocab_path)}
     stored_path.write_text(json.dumps(stored, indent=1))

@@ -89,7 +89,7 @@ class TrainingObjective(nn.Module):
 
 def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks: Ranks = Ranks()) -> dict | None:
     """Train one seed; returns its metrics (None on ranks other than 0, which write nothing)."""
-    train_cfg = config.recipe["train"]
+    train_cfg = config.recipe.train
     if ranks.rank == 0:
         seed_dir.mkdir(parents=True, exist_ok=True)
         stored, tokenizer = prepare_seed_dir(config, seed_dir)
@@ -101,7 +101,7 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
     torch.manual_seed(config.seed)
     model = build_model(model_config).to(device)
     parameters = count_parameters(model)
-    optimizer = torch.optim.Adam(model.parameters(), lr=train_cfg["lr"], betas=(train_cfg["beta1"], train_cfg["beta2"]))
+    optimizer = torch.optim.Adam(model.parameters(), lr=train_cfg.lr, betas=(train_cfg.beta1, train_cfg.beta2))
     K = model_config.context_regions
     train_set = open_split(config.data, "train", K)
     if config.shuffle_labels:
@@ -116,16 +116,16 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
     tokenize = make_tokenize(tokenizer)
     print(f"{config.kind} seed {config.seed}: {parameters:,} trainable parameters, starting at step {step}",
           file=sys.stderr)
-    objective = TrainingObjective(model, train_cfg["lambda_targ"], train_cfg["lambda_dest"])
+    objective = TrainingObjective(model, train_cfg.lambda_targ, train_cfg.lambda_dest)
     if ranks.world > 1:
         objective = nn.parallel.DistributedDataParallel(objective,
                                                         device_ids=[device.index] if device.type == "cuda" else None)
     losses = []
-    bar = tqdm(total=train_cfg["steps"], initial=step, desc=f"{config.kind} seed {config.seed}",
+    bar = tqdm(total=train_cfg.steps, initial=step, desc=f"{config.kind} seed {config.seed}",
                disable=None if ranks.rank == 0 else True)
-    while step < train_cfg["steps"]:
+    while step < train_cfg.steps:
         model.train()
-        indices = batch_indices(step, train_cfg["batch_size"], len(train_set), config.seed)
+        indices = batch_indices(step, train_cfg.batch_size, len(train_set), config.seed)
         items = [train_set[i] for i in rank_slice(indices, ranks)]
         batch = collate(items, tokenize).to(device)
         with autocast(device):
@@ -136,8 +136,8 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
         losses.append(float(outputs.loss.detach()))
         step += 1
         bar.update(1)
-        if step % train_cfg["eval_every"] == 0 or step == train_cfg["steps"]:
-            val = evaluate(model, val_set, tokenizer, device, train_cfg["eval_batch_size"])
+        if step % train_cfg.eval_every == 0 or step == train_cfg.steps:
+            val = evaluate(model, val_set, tokenizer, device, train_cfg.eval_batch_size)
             best = max((h["val_accuracy"] for h in history), default=-1.0)
             history.append({"step": step, "train_loss": mean_over_ranks(sum(losses) / max(len(losses), 1), ranks),
                             "val_loss": val["loss"], "val_accuracy": val["accuracy"]})
@@ -153,7 +153,7 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
     best_entry = max(history, key=lambda h: h["val_accuracy"])  # first of equal maxima = the saved best.pt
     model.load_state_dict(read_state_dict(seed_dir / "best.pt", TrainError))
     test = evaluate(model, open_split(config.data, "test", K), tokenizer, device,
-                    train_cfg["eval_batch_size"])
+                    train_cfg.eval_batch_size)
     metrics = {"model": config.kind, "seed": config.seed, "shuffle_labels": config.shuffle_labels,
                "parameters": parameters, "best_step": best_entry["step"], "val_accuracy": best_entry["val_accuracy"],
                "test_accuracy": test["accuracy"], "test_samples": test["samples"],
