@@ -1,24 +1,27 @@
 """Checkpoints of both trainers (the model's, alfredfc.training, and the detector's, alfredfc.detector.train): the
 atomic save, the resume and the state-dict reading, in one place.
 
-Everything is a plain dict of tensors and numbers, so it loads with ``torch.load(weights_only=True)``; a save goes
-to ``NAME.tmp`` first and is renamed, so an interrupted save leaves the previous file whole.
+Everything is a plain dict of tensors and numbers, so it loads with ``torch.load(weights_only=True)``; a save is
+``dataset.io.write_bytes_atomic`` (temporary name, fsync, rename), so an interrupted save leaves the previous file
+whole.
 """
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping
 from pathlib import Path
 
 import torch
 
+from alfredfc.dataset.io import write_bytes_atomic
 from alfredfc.errors import AlfredfcError
 
 
 def save_atomic(value, path: Path) -> None:
-    partial = path.with_name(path.name + ".tmp")
-    torch.save(value, partial)
-    partial.replace(path)
+    buffer = io.BytesIO()
+    torch.save(value, buffer)
+    write_bytes_atomic(path, buffer.getvalue())
 
 
 def save_checkpoint(path: Path, model: torch.nn.Module, optimizer: torch.optim.Optimizer, step, **state) -> None:
