@@ -83,16 +83,19 @@ def synthetic_truth(count: int, seed: int) -> list[np.ndarray]:
     return truths
 
 
-def root_frames(root: Path, count: int, class_names) -> tuple[list[np.ndarray], list[np.ndarray], list]:
-    """``count`` replayed frames spread over a root, their visible objects' boxes, and the root's usable scans."""
+def root_frames(root: Path, count: int) -> tuple[list[np.ndarray], list[np.ndarray], list]:
+    """``count`` replayed frames spread over a root, the boxes of their visible objects (every type: recall is
+    class-blind, as the build's labels), and the root's usable scans."""
     from alfredfc.alfred.frames import load_frame
+    from alfredfc.alfred.replay import read_instance_mask
     from alfredfc.detector.dataset import detection_frames, usable_scans
-    from alfredfc.stages.oracle import replay_files, visible_objects
+    from alfredfc.stages.oracle import ReplayFiles, visible_objects
 
     scans = usable_scans(root, ("train", "valid_seen", "valid_unseen"), ("pick_and_place_simple",))
     listed = detection_frames(scans, frame_stride=1)
     picked = [listed[int(i)] for i in np.unique(np.linspace(0, len(listed) - 1, count).round())]
-    truths = [visible_objects(replay_files(f.episode_dir, f.image_index), None, 16, class_names)[0] for f in picked]
+    replays = [ReplayFiles(read_instance_mask(f.mask_path), f.replay.color_to_object_id) for f in picked]
+    truths = [visible_objects(replay, None, 16, ())[0] for replay in replays]
     return [load_frame(f.image_path) for f in picked], truths, scans
 
 
@@ -141,6 +144,25 @@ def naive_loop(model, frames: list[np.ndarray]) -> list[FrameRegions]:
                 )
             )
     return results
+
+
+class RoundedMaps(torch.nn.Module):
+    """A float32 backbone + FPN whose output maps are rounded to bfloat16, nothing computed in bfloat16: the
+    smallest change any bfloat16 trunk makes, so the agreement it leaves is the floor of what one can reach."""
+
+    def __init__(self, backbone: torch.nn.Module):
+        super().__init__()
+        self.backbone = backbone
+
+    def forward(self, batch: torch.Tensor):
+        return {name: maps.bfloat16().float() for name, maps in self.backbone(batch).items()}
+
+
+def rounded_maps_stage(config: DetectorConfig):
+    """The float32 stage with RoundedMaps in place of its backbone + FPN."""
+    detector = load_detector(config)
+    detector._backbone_net = RoundedMaps(detector._backbone_net)
+    return detector
 
 
 def plain_torchvision_model(config: DetectorConfig):
@@ -290,6 +312,11 @@ def main() -> None:
     parser.add_argument("--score-threshold", type=float, default=0.05)
     parser.add_argument("--calibration-frames", type=int, default=32)
     parser.add_argument("--skip-naive", action="store_true", help="leave out the naive loop and the bare forward")
+    parser.add_argument(
+        "--floor",
+        action="store_true",
+        help="with --backend: also the float32 stage with only its FPN maps rounded to bfloat16 (agreement floor)",
+    )
     args = parser.parse_args()
     args.amp = args.amp or args.backend is not None
 
@@ -311,7 +338,7 @@ def main() -> None:
     detector = load_detector(config)
     mixed = load_detector(dataclasses.replace(config, amp=True)) if args.amp else None
     if args.alfred_root is not None:
-        frames, truths, scans = root_frames(args.alfred_root, args.frames, detector.class_names)
+        frames, truths, scans = root_frames(args.alfred_root, args.frames)
         calibration = calibration_frames(scans, args.calibration_frames)
     else:
         frames, truths = synthetic_frames(args.frames, seed=0), synthetic_truth(args.frames, seed=0)
@@ -348,6 +375,9 @@ def main() -> None:
         runs["amp"] = mixed.detect
     if backend is not None:
         runs["backend"] = backend.detect
+    floor = rounded_maps_stage(config) if args.floor and backend is not None else None
+    if floor is not None:
+        runs["floor"] = floor.detect
     for run in runs.values():  # first calls pay one-off allocation costs
         run(frames[:2])
     best, outputs = {name: float("inf") for name in runs}, {}
@@ -357,7 +387,9 @@ def main() -> None:
             best[name] = min(best[name], seconds)
     fps = {name: len(frames) / seconds for name, seconds in best.items()}
     if backend is not None:
-        summarise_backend(args, fps, outputs, truths, frames, detector, mixed, backend)
+        summarise_backend(
+            args, fps, outputs, truths, frames, {"stage": detector, "amp": mixed, "floor": floor, "backend": backend}
+        )
         return
     naive, stage = outputs["naive"], outputs["stage"]
     card = f" ({torch.cuda.get_device_name(detector.device)})" if detector.device.type == "cuda" else ""
@@ -408,17 +440,17 @@ def main() -> None:
     )
 
 
-def summarise_backend(args, fps, outputs, truths, frames, detector, mixed, backend) -> None:
+def summarise_backend(args, fps, outputs, truths, frames, stages) -> None:
     """The backend against the float32 stage: speed, detections matched, recall at IoU >= 0.7, fc6 error."""
-    stage = outputs["stage"]
+    stage, detector = outputs["stage"], stages["stage"]
     print(
         f"{len(frames)} frames 300x300 ({'from ' + str(args.alfred_root) if args.alfred_root else 'rendered'}), "
         f"{args.backbone} FPN, weights {detector.describe()['weights_source']}, min_size {args.min_size}, "
         f"proposals {args.proposals}, score threshold {args.score_threshold}, torch threads "
         f"{torch.get_num_threads()}"
     )
-    rows = [("float32", "stage", detector), ("bfloat16", "amp", mixed), (args.backend, "backend", backend)]
-    for label, name, model in rows:
+    rows = [("float32", "stage"), ("bfloat16", "amp"), ("maps rounded", "floor"), (args.backend, "backend")]
+    for label, name in rows:
         if name not in fps:
             continue
         regions = outputs[name]
@@ -429,7 +461,7 @@ def summarise_backend(args, fps, outputs, truths, frames, detector, mixed, backe
         if name != "stage":
             line += (
                 f"  float32 detections matched {matched_fraction(regions, stage):.1%}  "
-                f"fc6 rel. error {feature_error(model, stage, frames):.2e}"
+                f"fc6 rel. error {feature_error(stages[name], stage, frames):.2e}"
             )
         print(line)
     for name in ("naive", "bare"):
@@ -438,7 +470,8 @@ def summarise_backend(args, fps, outputs, truths, frames, detector, mixed, backe
     share = matched_fraction(outputs["backend"], stage)
     print(
         f"recall@0.7 difference {args.backend} - float32: "
-        f"{100 * (recall(outputs['backend'], truths) - recall(stage, truths)):+.1f} points"
+        f"{100 * (recall(outputs['backend'], truths) - recall(stage, truths)):+.1f} points "
+        f"({sum(len(t) for t in truths)} ground-truth boxes: one is {100 / max(sum(len(t) for t in truths), 1):.1f})"
     )
     print(f"summary: {args.backend} {fps['backend'] / fps['stage']:.2f}x float32, {100 * share:.1f}% matched")
 

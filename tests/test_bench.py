@@ -7,8 +7,9 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
-from helpers import SHARED, needs_shared
+from helpers import SHARED, needs_shared, write_tiny_dataset
 
 from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
@@ -101,6 +102,37 @@ def test_bench_detect_holds_a_backend_against_float32_and_bfloat16():
     assert set(rows) == {"float32", "bfloat16", "onnxruntime-int8"}
     assert "float32 detections matched" in rows["onnxruntime-int8"] and "fc6 rel. error" in rows["bfloat16"]
     assert re.fullmatch(r"summary: onnxruntime-int8 \d+\.\d\dx float32, \d+\.\d% matched", lines[-1])
+
+
+@pytest.mark.slow
+def test_bench_detect_takes_frames_and_ground_truth_from_a_root_and_measures_the_floor(synth_root):
+    pytest.importorskip("openvino")
+    lines = run_bench(
+        "bench_detect.py",
+        *("--frames", "2", "--backbone", "resnet18", "--min-size", "96", "--max-size", "96", "--proposals", "50"),
+        *("--threads", "2", "--skip-naive", "--score-threshold", "0.0", "--backend", "openvino-bf16", "--floor"),
+        *("--alfred-root", str(synth_root)),
+    )
+    rows = {line.split()[0]: line for line in lines if "frames/s" in line}
+    assert set(rows) == {"float32", "bfloat16", "maps", "openvino-bf16"}
+    assert "float32 detections matched" in rows["maps"]
+    boxes = re.search(r"\((\d+) ground-truth boxes", lines[-2])
+    assert boxes is not None and int(boxes.group(1)) > 0, lines[-2]  # the replay's objects, of every type
+    assert re.fullmatch(r"summary: openvino-bf16 \d+\.\d\dx float32, \d+\.\d% matched", lines[-1])
+
+
+def test_bench_labels_compares_two_builds_region_by_region(tmp_path):
+    first = write_tiny_dataset(tmp_path / "first", seed=0, pairs=(4, 2, 2))
+    second = write_tiny_dataset(tmp_path / "second", seed=0, pairs=(4, 2, 2))
+    assert run_bench("bench_labels.py", str(first), str(second))[-1].startswith("summary: 100.0% of ")
+    iou = np.load(second / "regions" / "iou.npy")
+    positives = np.flatnonzero(iou >= 0.7)
+    np.save(second / "regions" / "iou.npy", np.where(np.isin(np.arange(len(iou)), positives[:3]), 0.5, iou))
+    lines = run_bench("bench_labels.py", str(first), str(second))
+    counts = [re.search(r"positive / negative / unused (\d+) / (\d+) / (\d+)", line).groups() for line in lines[:2]]
+    assert int(counts[0][0]) - int(counts[1][0]) == 3 and int(counts[1][2]) - int(counts[0][2]) == 3
+    share = float(re.search(r"summary: ([\d.]+)% of (\d+) regions", lines[-1]).group(1))
+    assert share < 100.0
 
 
 def test_bench_build_reports_each_size():

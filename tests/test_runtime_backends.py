@@ -9,12 +9,14 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from helpers import build_args
+from torchvision.ops import box_iou
 
 from alfredfc.cli import main
 from alfredfc.detector.model import load_detector
 from alfredfc.detector.onnxruntime import MODEL as ONNX_MODEL
-from alfredfc.detector.onnxruntime import OnnxRuntimeBackbone
+from alfredfc.detector.onnxruntime import OnnxRuntimeTrunk
 from alfredfc.detector.openvino import XML
 from alfredfc.detector.runtime import CalibrationFrames
 from alfredfc.recipe import parse_section
@@ -92,6 +94,24 @@ def test_backend_features_agree_with_the_torch_stage(backend, tolerance, frames,
     described = detector.describe()
     assert described["backend"] == backend and described["backend_precision"] == backend.split("-")[1]
     assert described["calibration"] == ("8 rendered frames" if backend.endswith("int8") else None)
+    assert described["backend_runs"] == "backbone + FPN + RPN head convolutions"
+    assert described["box_head_precision"] == ("bf16" if described["backend_float_precision"] == "bf16" else "f32")
+
+
+@pytest.mark.slow  # a backend converts the trunk: tens of seconds
+@pytest.mark.parametrize("backend", ["onnxruntime-f32", "openvino-f32"])
+def test_float32_runtime_detects_what_the_torch_stage_detects(backend, frames, reference, tmp_path):
+    """The runtime's RPN head outputs go through torchvision's proposal steps: in float32 the detections are the
+    torch stage's (up to near-ties at a random-init head's cuts; objectness and deltas swapped would keep none)."""
+    need_runtime(backend)
+    _, regions = reference
+    detected = load_detector(dataclasses.replace(CONFIG, backend=backend), None, tmp_path).detect(frames)
+    kept = total = 0
+    for a, b in zip(detected, regions):
+        iou = box_iou(torch.from_numpy(b.boxes), torch.from_numpy(a.boxes)).numpy()
+        iou[b.classes[:, None] != a.classes[None, :]] = 0.0
+        kept, total = kept + int((iou.max(axis=1) >= 0.99).sum()), total + len(b.boxes)
+    assert kept >= 0.8 * total, f"{kept} of {total} torch detections found"
 
 
 @pytest.mark.slow  # a backend converts (and int8 quantises) a backbone: tens of seconds
@@ -108,7 +128,7 @@ def test_int8_model_is_cached_under_the_weights_hash(backend, frames, tmp_path, 
 
         monkeypatch.setattr(nncf, "quantize", lambda *a, **k: pytest.fail("quantised again despite the cache"))
     else:
-        monkeypatch.setattr(OnnxRuntimeBackbone, "_quantise", lambda *a: pytest.fail("quantised again"))
+        monkeypatch.setattr(OnnxRuntimeTrunk, "_quantise", lambda *a: pytest.fail("quantised again"))
     second = load_detector(config, CALIBRATION, tmp_path)
     a, b = first.detect(frames[:1])[0], second.detect(frames[:1])[0]
     assert np.array_equal(a.boxes, b.boxes) and np.array_equal(a.features, b.features)

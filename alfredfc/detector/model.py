@@ -22,11 +22,17 @@ bfloat16 convolutions run at twice the float32 rate (measured: ResNet-50 FPN at 
 Zen 4 cores); elsewhere oneDNN emulates them, slower than float32. The RPN, ROI heads and fc6 pooling stay float32:
 torchvision's BoxCoder decodes in the deltas' dtype, and float16 coordinates are only 0.5-1 px exact at 800-1333 px
 (bfloat16: 4-8 px), so autocasting them would move boxes.
+
+``backend`` (torch by default) hands the ``DetectorTrunk`` (backbone + FPN and the RPN head's convolutions) to a CPU
+runtime (``RUNTIMES``: OpenVINO, ONNX Runtime; ``detector/openvino.py``, ``detector/onnxruntime.py``) in its
+precision (f32, bf16, int8); the proposals then take torchvision's own steps after the head, and the box head runs in
+bfloat16 where the runtime's float layers do. The choice and its measured speed and agreement: docs/detector.md.
 """
 
 from __future__ import annotations
 
 import copy
+from collections import OrderedDict
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields
@@ -40,21 +46,28 @@ from torch.nn.utils.fusion import fuse_conv_bn_weights
 from torchvision.models.detection import fasterrcnn_resnet50_fpn
 from torchvision.models.detection.backbone_utils import resnet_fpn_backbone
 from torchvision.models.detection.faster_rcnn import FasterRCNN
+from torchvision.models.detection.rpn import concat_box_prediction_layers
 from torchvision.models.detection.transform import resize_boxes
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from alfredfc.boxes import box_geometry
 from alfredfc.dataset.format import FEATURE_DIM
 from alfredfc.dataset.items import FrameRegions
-from alfredfc.detector.onnxruntime import OnnxRuntimeBackbone
-from alfredfc.detector.openvino import OpenVinoBackbone
-from alfredfc.detector.runtime import CalibrationFrames, cache_key, calibration_frames, package_versions
+from alfredfc.detector.onnxruntime import OnnxRuntimeTrunk
+from alfredfc.detector.openvino import OpenVinoTrunk
+from alfredfc.detector.runtime import (
+    CalibrationFrames,
+    DetectorTrunk,
+    cache_key,
+    calibration_frames,
+    package_versions,
+)
 from alfredfc.detector.weights import DetectorWeights, resolve_weights
 from alfredfc.errors import DetectorWeightsError, RecipeError
 from alfredfc.recipe.detector import AMP_PRECISIONS, BACKBONES, DetectorConfig
 
 AMP_DTYPES = {device: getattr(torch, name) for device, name in AMP_PRECISIONS.items()}  # as torch dtypes
-RUNTIMES = {"onnxruntime": OnnxRuntimeBackbone, "openvino": OpenVinoBackbone}  # what runs a detector.backend
+RUNTIMES = {"onnxruntime": OnnxRuntimeTrunk, "openvino": OpenVinoTrunk}  # what runs a detector.backend's trunk
 
 
 class RegionDetector:
@@ -76,8 +89,11 @@ class RegionDetector:
         self._weights = weights
         self._calibration = calibration
         self._backbone_net = inference_backbone(model.backbone)
-        if config.backend != "torch":
-            self._backbone_net = self._runtime_backbone(calibration, cache_dir)
+        self._map_names: list[str] = []
+        self._runtime = None if config.backend == "torch" else self._runtime_trunk(calibration, cache_dir)
+        # the box head in the runtime's float precision: bfloat16 where the trunk's float layers are (AMX's matrix
+        # products), so that it does not become the stage's cost once the trunk is fast
+        self._bf16_box_head = self._runtime is not None and self._runtime.float_precision() == "bf16"
 
     def detect(self, images: Sequence[np.ndarray]) -> list[FrameRegions]:
         """Detected regions of each RGB uint8 HxWx3 frame, batched by ``config.batch_size``."""
@@ -109,7 +125,7 @@ class RegionDetector:
         for batch in _same_shape_batches(frames, self.config.batch_size):
             stop = start + len(batch)
             with torch.inference_mode():
-                image_list, features = self._backbone(batch)
+                image_list, features, _ = self._trunk(batch)
                 features = _contiguous(features)
                 frame_boxes = [torch.from_numpy(b).to(self.device) for b in boxes[start:stop]]
                 resized = [
@@ -147,22 +163,26 @@ class RegionDetector:
         }
 
     def _describe_backend(self) -> dict[str, object]:
-        """The backend and precision of the backbone + FPN (and for int8, its calibration)."""
+        """The backend and precision of the trunk and box head (and for int8, its calibration)."""
         if self.config.backend == "torch":
             return {"backend": "torch"}
         return {
             "backend": self.config.backend,
+            "backend_runs": "backbone + FPN + RPN head convolutions",
             "backend_precision": self.config.backend.split("-")[1],
-            "backend_float_precision": self._backbone_net.float_precision(),
-            "backend_versions": package_versions(type(self._backbone_net).PACKAGES),
+            "backend_float_precision": self._runtime.float_precision(),
+            "box_head_precision": "bf16" if self._bf16_box_head else "f32",
+            "backend_versions": package_versions(type(self._runtime).PACKAGES),
             "calibration": self._calibration.description if self.config.backend.endswith("int8") else None,
         }
 
-    def _runtime_backbone(self, calibration: CalibrationFrames | None, cache_dir: Path | None):
-        """The backbone + FPN on the backend's runtime; int8 calibrated on the transformed calibration frames."""
+    def _runtime_trunk(self, calibration: CalibrationFrames | None, cache_dir: Path | None):
+        """The trunk on the backend's runtime; int8 calibrated on the transformed calibration frames."""
         runtime = RUNTIMES[self.config.backend.split("-")[0]]
+        trunk = DetectorTrunk(self._backbone_net, self.model.rpn.head).eval()
         with torch.no_grad():
             sample = self._transform([np.zeros((300, 300, 3), np.uint8)]).tensors
+            self._map_names = list(self._backbone_net(sample).keys())
         transformed = None
         if calibration is not None:
 
@@ -172,28 +192,50 @@ class RegionDetector:
 
         cache = None
         if cache_dir is not None and self.config.backend.endswith("int8"):
-            cache = cache_dir / cache_key(
-                self._backbone_net, self.config.backend, calibration, sample.shape[-2:], runtime.PACKAGES
-            )
-        return runtime(self._backbone_net, self.config.backend, sample, transformed, cache, torch.get_num_threads())
+            cache = cache_dir / cache_key(trunk, self.config.backend, calibration, sample.shape[-2:], runtime.PACKAGES)
+        return runtime(trunk, self.config.backend, sample, transformed, cache, torch.get_num_threads())
 
     def _transform(self, frames: Sequence[np.ndarray]):
         tensors = [torch.from_numpy(f).to(self.device).permute(2, 0, 1).float().div_(255.0) for f in frames]
         image_list, _ = self.model.transform(tensors)
         return image_list
 
-    def _backbone(self, frames: Sequence[np.ndarray]):
+    def _trunk(self, frames: Sequence[np.ndarray]):
+        """The resized batch, its FPN maps and, where a runtime ran the trunk, the RPN head's outputs (objectness,
+        deltas per level; None when torch runs the RPN whole)."""
         image_list = self._transform(frames)
         batch = image_list.tensors.contiguous(memory_format=torch.channels_last)
+        if self._runtime is not None:
+            outputs = self._runtime(batch)
+            levels = len(self._map_names)
+            maps = OrderedDict(zip(self._map_names, outputs[:levels]))
+            return image_list, maps, (outputs[levels : 2 * levels], outputs[2 * levels :])
         with torch.autocast(self.device.type, dtype=AMP_DTYPES.get(self.device.type), enabled=self.config.amp):
             features = self._backbone_net(batch)
-        return image_list, {name: maps.float() for name, maps in features.items()}
+        return image_list, {name: maps.float() for name, maps in features.items()}, None
+
+    def _proposals(self, image_list, features, head) -> list[torch.Tensor]:
+        """The RPN's proposals: torchvision's RPN whole, or its steps after the head (anchors, decoding, top-n, NMS:
+        ``RegionProposalNetwork.forward``'s own lines) on a runtime's head outputs."""
+        rpn = self.model.rpn
+        if head is None:
+            return rpn(image_list, features)[0]
+        objectness, deltas = head
+        anchors = rpn.anchor_generator(image_list, list(features.values()))
+        per_level = [level[0].numel() for level in objectness]
+        objectness, deltas = concat_box_prediction_layers(objectness, deltas)
+        proposals = rpn.box_coder.decode(deltas, anchors).view(len(anchors), -1, 4)
+        return rpn.filter_proposals(proposals, objectness, image_list.image_sizes, per_level)[0]
+
+    def _box_head_precision(self):
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self._bf16_box_head)
 
     def _fc6(self, features, boxes: list[torch.Tensor], image_sizes) -> tuple[torch.Tensor, ...]:
         """ReLU(fc6) of each box (resized-image coordinates), from FPN maps already computed."""
         pooled = self._roi_pool(features, boxes, image_sizes).flatten(start_dim=1)
         fc6 = self.model.roi_heads.box_head.fc6
-        return tuple(F.relu(fc6(rows)) for rows in _per_frame(pooled, boxes))
+        with self._box_head_precision():
+            return tuple(F.relu(fc6(rows)).float() for rows in _per_frame(pooled, boxes))
 
     def _roi_pool(self, features, boxes: list[torch.Tensor], image_sizes) -> torch.Tensor:
         """``box_roi_pool`` with the images shared out over the torch threads, on CPU.
@@ -216,18 +258,22 @@ class RegionDetector:
             return torch.cat(list(executor.map(pool_images, bounds[:-1], bounds[1:])))
 
     def _detect_batch(self, frames: Sequence[np.ndarray]) -> list[FrameRegions]:
-        """torchvision's eval forward (RPN, then the ROI heads' steps) with the pooling above, then fc6 pooling."""
+        """torchvision's eval forward (trunk, RPN, then the ROI heads' steps) with the pooling above, then fc6
+        pooling."""
         heads = self.model.roi_heads
         with torch.inference_mode():
-            image_list, features = self._backbone(frames)
-            proposals, _ = self.model.rpn(image_list, features)
+            image_list, features, head = self._trunk(frames)
+            proposals = self._proposals(image_list, features, head)
             features = _contiguous(features)
             sizes = image_list.image_sizes
             pooled = self._roi_pool(features, proposals, sizes)
-            logits, deltas = (
-                torch.cat(parts)
-                for parts in zip(*(heads.box_predictor(heads.box_head(rows)) for rows in _per_frame(pooled, proposals)))
-            )
+            with self._box_head_precision():
+                logits, deltas = (
+                    torch.cat(parts).float()
+                    for parts in zip(
+                        *(heads.box_predictor(heads.box_head(rows)) for rows in _per_frame(pooled, proposals))
+                    )
+                )
             resized, scores, labels = heads.postprocess_detections(logits, deltas, proposals, sizes)
             vectors = self._fc6(features, resized, sizes)
             frame_boxes = [resize_boxes(b, list(size), list(f.shape[:2])) for b, size, f in zip(resized, sizes, frames)]

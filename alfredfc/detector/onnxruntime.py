@@ -1,80 +1,64 @@
-"""The ``onnxruntime-*`` detector backends: the backbone + FPN exported to ONNX and run by ONNX Runtime on the CPU.
+"""The ``onnxruntime-*`` detector backends: the detector's trunk exported to ONNX and run by ONNX Runtime on the CPU.
 
-As for the OpenVINO backends, only the backbone + FPN (nearly all of the arithmetic) move; the RPN, ROI heads, NMS
-and fc6 pooling stay torchvision's. ``onnxruntime-int8`` is ONNX Runtime's static quantisation (QDQ format:
-per-channel int8 weights, uint8 activations with ranges from min/max over the calibration frames of the root being
-built), run by its CPU kernels on the int8 instructions (VNNI, AMX); ``onnxruntime-f32`` runs the exported float
-model. The exported model is traced at the sample's size with the batch and spatial sizes left free; the quantised
-model is cached in ``cache`` (the caller keys it by the weights' hash, see ``runtime.cache_key``).
+As for the OpenVINO backends, only the ``DetectorTrunk`` (the backbone + FPN and the RPN head's convolutions,
+nearly all of the arithmetic) moves; anchors, proposals, NMS, RoI pooling and the box head stay torchvision's.
+``onnxruntime-int8`` is ONNX Runtime's static quantisation (QDQ format: per-channel int8 weights, uint8 activations
+with ranges from min/max over the calibration frames of the root being built), run by its CPU kernels on the int8
+instructions (VNNI, AMX); ``onnxruntime-f32`` runs the exported float model (ONNX Runtime's CPU kernels have no
+bfloat16 convolution). The exported model is traced at the sample's size with the batch and spatial sizes left
+free; the quantised model is cached in ``cache`` (the caller keys it by the trunk's hash, see
+``runtime.cache_key``).
 """
 
 from __future__ import annotations
 
 import tempfile
-from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from alfredfc.detector.runtime import save_whole
+from alfredfc.detector.runtime import DetectorTrunk, as_tensors, require, save_whole
 from alfredfc.errors import RecipeError
 
-MODEL = "backbone.onnx"
+MODEL = "trunk.onnx"
 
 
-def require_onnxruntime(backend: str):
-    """The ``onnxruntime`` module, or a RecipeError saying what to install."""
-    try:
-        import onnxruntime
-    except ImportError as error:
-        raise RecipeError(
-            f"detector backend {backend!r} needs ONNX Runtime: pip install 'alfredfc[cpu-fast]' "
-            f"-c constraints.txt ({error})"
-        ) from error
-    return onnxruntime
-
-
-class OnnxRuntimeBackbone:
-    """A callable like the torch backbone: a float32 NCHW batch -> the FPN's maps (OrderedDict of float32 tensors)."""
+class OnnxRuntimeTrunk:
+    """A callable like the ``DetectorTrunk``: a float32 NCHW batch -> its flat tuple of float32 tensors."""
 
     PACKAGES = ("onnxruntime", "onnx")  # their versions decide the outputs
 
     def __init__(
         self,
-        backbone: torch.nn.Module,
+        trunk: DetectorTrunk,
         backend: str,
         sample: torch.Tensor,
         calibration: Callable[[], list[torch.Tensor]] | None,
         cache: Path | None,
         threads: int,
     ):
-        ort = require_onnxruntime(backend)
+        ort = require("onnxruntime", backend)
         self.backend = backend
         self.threads = threads
-        with torch.no_grad():
-            self._names = list(backbone(sample[:1].contiguous()).keys())
         if cache is None:  # made for this process only
             with tempfile.TemporaryDirectory() as work:
-                model = self._load_or_make(backbone, sample, calibration, Path(work) / "model").read_bytes()
+                model = self._load_or_make(trunk, sample, calibration, Path(work) / "model").read_bytes()
         else:
-            model = self._load_or_make(backbone, sample, calibration, cache).read_bytes()
+            model = self._load_or_make(trunk, sample, calibration, cache).read_bytes()
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
         self._session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
-    def __call__(self, batch: torch.Tensor) -> OrderedDict[str, torch.Tensor]:
-        outputs = self._session.run(None, {"x": np.ascontiguousarray(batch.numpy())})
-        return OrderedDict(
-            (name, torch.from_numpy(np.asarray(o, dtype=np.float32))) for name, o in zip(self._names, outputs)
-        )
+    def __call__(self, batch: torch.Tensor) -> list[torch.Tensor]:
+        return as_tensors(self._session.run(None, {"x": np.ascontiguousarray(batch.numpy())}))
 
     def float_precision(self) -> str:
         return "f32"
 
-    def _load_or_make(self, backbone, sample, calibration, folder: Path) -> Path:
+    def _load_or_make(self, trunk, sample, calibration, folder: Path) -> Path:
         if (folder / MODEL).is_file():
             return folder / MODEL
         if self.backend == "onnxruntime-int8" and calibration is None:
@@ -84,7 +68,7 @@ class OnnxRuntimeBackbone:
 
         def write(target: Path) -> None:
             exported = target / "float.onnx"
-            self._export(backbone, sample, exported)
+            self._export(trunk, sample, exported)
             if self.backend == "onnxruntime-int8":
                 self._quantise(exported, calibration(), target / MODEL)
                 exported.unlink()
@@ -94,12 +78,14 @@ class OnnxRuntimeBackbone:
         save_whole(folder, write)
         return folder / MODEL
 
-    def _export(self, backbone, sample, path: Path) -> None:
+    @staticmethod
+    def _export(trunk, sample, path: Path) -> None:
         free = {0: "batch", 2: "height", 3: "width"}
-        outputs = [f"fpn_{name}" for name in self._names]  # TorchScript refuses the bare digits of FPN's keys
         with torch.no_grad():
+            count = len(trunk(sample[:1].contiguous()))
+            outputs = [f"out{i}" for i in range(count)]
             torch.onnx.export(
-                backbone,
+                trunk,
                 (sample[:1].contiguous(),),
                 str(path),
                 input_names=["x"],
@@ -111,6 +97,7 @@ class OnnxRuntimeBackbone:
 
     @staticmethod
     def _quantise(exported: Path, batches: list[torch.Tensor], path: Path) -> None:
+        require("onnx", "onnxruntime-int8")
         from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
         from onnxruntime.quantization.shape_inference import quant_pre_process
 

@@ -1,9 +1,11 @@
-"""What the runtime backends of the detector share: int8 calibration frames from the root being built, the hash a
-quantised model is cached under, and writing a cached model whole or not at all."""
+"""What the runtime backends of the detector share: the part of the detector they run (``DetectorTrunk``), int8
+calibration frames from the root being built, the hash a quantised model is cached under, and writing a cached
+model whole or not at all."""
 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import os
 import shutil
@@ -17,7 +19,43 @@ import torch
 
 from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.walk import EpisodeScan
-from alfredfc.errors import BuildError, EpisodeError
+from alfredfc.errors import BuildError, EpisodeError, RecipeError
+
+
+class DetectorTrunk(torch.nn.Module):
+    """What a runtime backend runs: the folded backbone + FPN and the RPN head's convolutions, a float32 NCHW batch
+    in, one flat tuple out: the FPN maps, then each level's objectness, then each level's box deltas.
+
+    These convolutions hold nearly all of the arithmetic (at 800 px the RPN head's 3x3 convolution alone is a third
+    of a ResNet-50 FPN's multiply-adds); what stays torch's (anchors, proposal top-n and NMS, RoI pooling, the
+    detections' NMS) is cheap, data-dependent and exact in float32.
+    """
+
+    def __init__(self, backbone: torch.nn.Module, rpn_head: torch.nn.Module):
+        super().__init__()
+        self.backbone = backbone
+        self.rpn_head = rpn_head
+
+    def forward(self, batch: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        maps = list(self.backbone(batch).values())
+        objectness, deltas = self.rpn_head(maps)
+        return (*maps, *objectness, *deltas)
+
+
+def require(package: str, backend: str):
+    """The runtime's module, or a RecipeError saying what to install."""
+    try:
+        return importlib.import_module(package)
+    except ImportError as error:
+        raise RecipeError(
+            f"detector backend {backend!r} needs {package}: pip install 'alfredfc[cpu-fast]' -c constraints.txt "
+            f"({error})"
+        ) from error
+
+
+def as_tensors(outputs) -> list[torch.Tensor]:
+    """A runtime's outputs as float32 torch tensors (no copy where they already are float32)."""
+    return [torch.from_numpy(np.asarray(output, dtype=np.float32)) for output in outputs]
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,15 +94,15 @@ def calibration_frames(scans: Sequence[EpisodeScan], count: int) -> CalibrationF
 
 
 def cache_key(
-    backbone: torch.nn.Module,
+    trunk: torch.nn.Module,
     backend: str,
     calibration: CalibrationFrames | None,
     input_size: Sequence[int],
     packages: Sequence[str],
 ) -> str:
-    """The hash a quantised model is cached under: the backbone's weights, the calibration frames, the versions."""
+    """The hash a quantised model is cached under: the trunk's weights, the calibration frames, the versions."""
     digest = hashlib.sha256()
-    for name, tensor in backbone.state_dict().items():
+    for name, tensor in trunk.state_dict().items():
         digest.update(name.encode())
         digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
     digest.update(
