@@ -6,6 +6,7 @@ OpenObject/CloseObject 4, PickupObject/PutObject 15 (5 before the action, 10 aft
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
@@ -277,9 +278,7 @@ def traj_data(
             "planner_action": {"action": "End", "value": 1},
         },
     ]
-    x, y, z, rotation = plan.agent_start
-    movable = plan.pick.objects + plan.put.objects + (target,)
-    poses = [_pose(rng, p) for p in sorted(movable, key=lambda p: p.object_id)]
+    scene = traj_scene(rng, plan, plan.pick.objects + plan.put.objects + (target,))
     return {
         "images": images,
         "pddl_params": {
@@ -290,26 +289,34 @@ def traj_data(
             "toggle_target": "",
         },
         "plan": {"high_pddl": high, "low_actions": low},
-        "scene": {
-            "dirty_and_empty": False,
-            "floor_plan": f"FloorPlan{plan.scene_num}",
-            "init_action": {
-                "action": "TeleportFull",
-                "horizon": 30,
-                "rotateOnTeleport": True,
-                "rotation": rotation,
-                "x": x,
-                "y": y,
-                "z": z,
-            },
-            "object_poses": poses,
-            "object_toggles": [],
-            "random_seed": plan.random_seed,
-            "scene_num": plan.scene_num,
-        },
+        "scene": scene,
         "task_id": task_id,
         "task_type": "pick_and_place_simple",
         "turk_annotations": {"anns": language.annotations(rng, plan)},
+    }
+
+
+def traj_scene(rng: np.random.Generator, plan: EpisodePlan, movable: Iterable[Placed]) -> dict:
+    """The traj_data.json "scene" block, one owner for both episode kinds: the agent's start teleport and the poses
+    of the MOVABLE objects in object-id order (each pose draws its name and rotation from RNG)."""
+    x, y, z, rotation = plan.agent_start
+    poses = [_pose(rng, p) for p in sorted(movable, key=lambda p: p.object_id)]
+    return {
+        "dirty_and_empty": False,
+        "floor_plan": f"FloorPlan{plan.scene_num}",
+        "init_action": {
+            "action": "TeleportFull",
+            "horizon": 30,
+            "rotateOnTeleport": True,
+            "rotation": rotation,
+            "x": x,
+            "y": y,
+            "z": z,
+        },
+        "object_poses": poses,
+        "object_toggles": [],
+        "random_seed": plan.random_seed,
+        "scene_num": plan.scene_num,
     }
 
 

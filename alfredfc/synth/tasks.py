@@ -23,9 +23,9 @@ from alfredfc.synth.episode import (
     _coordinates,
     _goto,
     _navigation,
-    _pose,
     interaction_args,
     interaction_masks,
+    traj_scene,
 )
 from alfredfc.synth.layout import (
     CANVAS_W,
@@ -401,9 +401,7 @@ def task_traj_data(rng: np.random.Generator, episode: TaskEpisode, task_id: str)
                 "high_idx": action.high_idx,
             }
         )
-    x, y, z, rotation = plan.agent_start
-    movable = [p for p in episode.things if p.on]
-    poses = [_pose(rng, p) for p in sorted(movable, key=lambda p: p.object_id)]
+    scene = traj_scene(rng, plan, [p for p in episode.things if p.on])
     return {
         "images": images,
         "pddl_params": {
@@ -414,23 +412,7 @@ def task_traj_data(rng: np.random.Generator, episode: TaskEpisode, task_id: str)
             "toggle_target": "",
         },
         "plan": {"high_pddl": list(episode.high), "low_actions": low},
-        "scene": {
-            "dirty_and_empty": False,
-            "floor_plan": f"FloorPlan{plan.scene_num}",
-            "init_action": {
-                "action": "TeleportFull",
-                "horizon": 30,
-                "rotateOnTeleport": True,
-                "rotation": rotation,
-                "x": x,
-                "y": y,
-                "z": z,
-            },
-            "object_poses": poses,
-            "object_toggles": [],
-            "random_seed": plan.random_seed,
-            "scene_num": plan.scene_num,
-        },
+        "scene": scene,
         "task_id": task_id,
         "task_type": episode.task_type,
         "turk_annotations": {
