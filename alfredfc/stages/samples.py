@@ -135,12 +135,11 @@ def make_samples(
     Fewer come back when the pairs cannot give more; the caller reports the shortfall.
     """
     frames = [_LabelledPair(pair, config) for pair in sorted(pairs, key=lambda p: (p.episode, p.pair_index))]
-    slots = [(frame, repeat_idx, text) for frame in frames for repeat_idx, text in frame.pair.instructions]
+    slots = [_Slot(frame, repeat_idx, text) for frame in frames for repeat_idx, text in frame.pair.instructions]
     want_pos, want_neg = sample_quotas(size, config.balance_ratio)
-    partners = _instruction_partners(frames, config)
     kinds = _kinds_by_preference(config)
+    draw = _Draw(split, _instruction_partners(frames, config), config.region_sides(), set(), rng)
 
-    used: set[tuple[str, int, int]] = set()  # (instruction text, target row, destination row)
     made: dict[str, list[Sample]] = {"pos": [], "neg": []}
     quota = {"pos": want_pos, "neg": want_neg}
     exhausted: dict[str, set[int]] = {"pos": set(), "neg": set()}  # slots that can make no more of a label
@@ -156,16 +155,14 @@ def make_samples(
         if not open_slots:
             break
         for slot_index in map(int, rng.permutation(open_slots)):  # one round over the instructions
-            frame, repeat_idx, text = slots[slot_index]
+            slot = slots[slot_index]
             for label in wanted():
                 if slot_index in exhausted[label]:
                     continue
                 if label == "pos":
-                    sample = _positive(frame, repeat_idx, text, split, used, rng)
+                    sample = _positive(slot, draw)
                 else:
-                    sample = _any_negative(
-                        kinds, kind_counts, frame, repeat_idx, text, split, partners, config.region_sides(), used, rng
-                    )
+                    sample = _any_negative(kinds, kind_counts, slot, draw)
                 if sample is not None:
                     made[label].append(sample)
                     kind_counts[sample.negative_kind] += label == "neg"
@@ -205,6 +202,28 @@ class _LabelledPair:
         return self.pair.object_type, self.pair.receptacle_type
 
 
+@dataclass(frozen=True, eq=False)
+class _Slot:
+    """One instruction of an image pair: each visit of it makes one sample that uses its text."""
+
+    frame: _LabelledPair
+    repeat_idx: int
+    text: str
+
+
+@dataclass(frozen=True, eq=False)
+class _Draw:
+    """What every draw of one split's sampling shares: the split, the image pairs an instruction's (object type,
+    receptacle type) may be swapped onto, the one-miss region options (``SampleConfig.region_sides``), the
+    (instruction text, target row, destination row) triples used so far (grows) and the generator."""
+
+    split: str
+    partners: dict[tuple[str, str], list[_LabelledPair]]
+    sides: tuple[tuple[int, int], ...]
+    used: set[tuple[str, int, int]]
+    rng: np.random.Generator
+
+
 def _instruction_partners(
     frames: list[_LabelledPair], config: SampleConfig
 ) -> dict[tuple[str, str], list[_LabelledPair]]:
@@ -213,16 +232,15 @@ def _instruction_partners(
     return {types: [f for f in usable if config.partners(f.types, types)] for types in {f.types for f in frames}}
 
 
-def _positive(
-    frame: _LabelledPair, repeat_idx: int, text: str, split: str, used: set, rng: np.random.Generator
-) -> Sample | None:
-    if frame.positives_made.get(repeat_idx, 0) >= frame.max_positives:
+def _positive(slot: _Slot, draw: _Draw) -> Sample | None:
+    frame = slot.frame
+    if frame.positives_made.get(slot.repeat_idx, 0) >= frame.max_positives:
         return None
-    choice = _pick_regions(frame, (1, 1), text, used, rng)
+    choice = _pick_regions(frame, (1, 1), slot.text, draw)
     if choice is None:
         return None
-    frame.positives_made[repeat_idx] = frame.positives_made.get(repeat_idx, 0) + 1
-    return _make_sample(frame, frame, repeat_idx, text, choice, (1, 1), POSITIVE_KIND, split, used)
+    frame.positives_made[slot.repeat_idx] = frame.positives_made.get(slot.repeat_idx, 0) + 1
+    return _make_sample(frame, slot, choice, (1, 1), POSITIVE_KIND, draw)
 
 
 def _kinds_by_preference(config: SampleConfig) -> list[tuple[SampleKind, float]]:
@@ -235,64 +253,45 @@ def _kinds_by_preference(config: SampleConfig) -> list[tuple[SampleKind, float]]
     return [(kind, config.negative_kinds[kind.name] / total) for kind in kinds]
 
 
-def _any_negative(
-    kinds: list[tuple[SampleKind, float]],
-    counts: Counter,
-    frame: _LabelledPair,
-    repeat_idx: int,
-    text: str,
-    split: str,
-    partners: dict,
-    sides: tuple,
-    used: set,
-    rng: np.random.Generator,
-) -> Sample | None:
+def _any_negative(kinds: list[tuple[SampleKind, float]], counts: Counter, slot: _Slot, draw: _Draw) -> Sample | None:
     """A negative of the kind furthest behind its proportion (``counts``: kind name -> negatives made; the first in
     ``kinds`` on a tie); the other kinds, in the same order, when that one is used up for this slot."""
     order = sorted(range(len(kinds)), key=lambda k: (counts[kinds[k][0].name] + 1) / kinds[k][1])
     for k in order:
-        sample = _negative(kinds[k][0], frame, repeat_idx, text, split, partners, sides, used, rng)
+        sample = _negative(kinds[k][0], slot, draw)
         if sample is not None:
             return sample
     return None
 
 
-def _negative(
-    kind: SampleKind,
-    frame: _LabelledPair,
-    repeat_idx: int,
-    text: str,
-    split: str,
-    partners: dict,
-    sides: tuple,
-    used: set,
-    rng: np.random.Generator,
-) -> Sample | None:
+def _negative(kind: SampleKind, slot: _Slot, draw: _Draw) -> Sample | None:
     """A negative of ``kind`` that uses this slot's instruction, or None when none is left.
 
     The image pair is the slot's own or, for a kind that swaps the instruction, a partner's (tried in random
-    order); the region labels are the kind's options (``sides``: the one-miss options, ``SampleConfig.region_sides``),
-    tried in random order when there are several."""
+    order); the region labels are the kind's options (``draw.sides``: the one-miss options), tried in random order
+    when there are several."""
+    rng = draw.rng
     if not kind.swaps_instruction:
-        images = [frame]
+        images = [slot.frame]
     else:
-        candidates = partners.get(frame.types, [])
+        candidates = draw.partners.get(slot.frame.types, [])
         images = [candidates[i] for i in rng.permutation(len(candidates))]
-    options = kind.region_options(sides)
+    options = kind.region_options(draw.sides)
     for image_pair in images:
         label_options = options if len(options) == 1 else [options[i] for i in rng.permutation(len(options))]
         for wanted in label_options:
-            choice = _pick_regions(image_pair, wanted, text, used, rng)
+            choice = _pick_regions(image_pair, wanted, slot.text, draw)
             if choice is not None:
-                y = sample_labels(wanted, image_pair.types, frame.types)
-                return _make_sample(image_pair, frame, repeat_idx, text, choice, y, kind, split, used)
+                y = sample_labels(wanted, image_pair.types, slot.frame.types)
+                return _make_sample(image_pair, slot, choice, y, kind, draw)
     return None
 
 
 def _pick_regions(
-    frame: _LabelledPair, wanted: tuple[int, int], text: str, used: set, rng: np.random.Generator
+    frame: _LabelledPair, wanted: tuple[int, int], text: str, draw: _Draw
 ) -> tuple[tuple[int, float], tuple[int, float]] | None:
     """A random (target, destination) region pair of the wanted labels not yet used with ``text``."""
+    used, rng = draw.used, draw.rng
     targets, destinations = frame.regions["target", wanted[0]], frame.regions["destination", wanted[1]]
     if not targets or not destinations:
         return None
@@ -306,21 +305,20 @@ def _pick_regions(
 
 def _make_sample(
     image_pair: _LabelledPair,
-    instruction_pair: _LabelledPair,
-    repeat_idx: int,
-    text: str,
+    slot: _Slot,
     regions: tuple[tuple[int, float], tuple[int, float]],
     y: tuple[int, int],
     kind: SampleKind,
-    split: str,
-    used: set,
+    draw: _Draw,
 ) -> Sample:
+    """The sample of ``image_pair``'s regions and ``slot``'s instruction; its triple is marked used."""
     (target_row, target_iou), (destination_row, destination_iou) = regions
-    used.add((text, target_row, destination_row))
-    episode, instruction_episode = image_pair.pair.episode, instruction_pair.pair.episode
+    repeat_idx, text = slot.repeat_idx, slot.text
+    draw.used.add((text, target_row, destination_row))
+    episode, instruction_episode = image_pair.pair.episode, slot.frame.pair.episode
     return Sample(
         sample_id=sample_id(episode, repeat_idx, instruction_episode, target_row, destination_row, kind.name),
-        split=split,
+        split=draw.split,
         episode=episode,
         repeat_idx=repeat_idx,
         instruction=text,
