@@ -84,6 +84,52 @@ def build_args(root: Path, out: Path, *extra: str) -> list[str]:
     ]
 
 
+# ---------------------------------------------------------------- short training runs
+
+# a tiny model, one seed: it learns the tiny dataset's label prior fast at this lr
+TINY_TRAIN_FLAGS = (
+    "--eval-every",
+    "20",
+    "--hidden",
+    "64",
+    "--layers",
+    "2",
+    "--heads",
+    "4",
+    "--context-regions",
+    "4",
+    "--lr",
+    "2e-3",
+    "--max-tokens",
+    "16",
+    "--seeds",
+    "1",
+)
+
+
+def quick_train_args(data: Path, run_dir: Path, context_regions: int = 4) -> list[str]:
+    """`alfredfc train` arguments of a 4-step run of a small model (evaluated at steps 2 and 4, one seed): for the
+    tests of what reads a trained run, not of the training itself."""
+    return [
+        "train",
+        str(data),
+        "--run-dir",
+        str(run_dir),
+        "--steps",
+        "4",
+        "--eval-every",
+        "2",
+        "--hidden",
+        "32",
+        "--heads",
+        "4",
+        "--context-regions",
+        str(context_regions),
+        "--seeds",
+        "1",
+    ]
+
+
 # ---------------------------------------------------------------- sampling candidates
 
 POOL_OBJECTS = ("Apple", "Mug", "Book", "CellPhone", "Pencil", "Vase")

@@ -11,37 +11,14 @@ import sys
 
 import pytest
 import torch
-from helpers import write_tiny_dataset
+from helpers import TINY_TRAIN_FLAGS, write_tiny_dataset
 
 from alfredfc.cli import main
 from alfredfc.torchrun import Ranks
 from alfredfc.training.distributed import rank_slice
 
-# a tiny model; dropout 0 so that the only difference between the runs is the order of float sums
-FLAGS = [
-    "--steps",
-    "60",
-    "--eval-every",
-    "20",
-    "--hidden",
-    "64",
-    "--layers",
-    "2",
-    "--heads",
-    "4",
-    "--context-regions",
-    "4",
-    "--lr",
-    "2e-3",
-    "--max-tokens",
-    "16",
-    "--dropout",
-    "0",
-    "--batch-size",
-    "8",
-    "--seeds",
-    "1",
-]
+# the tiny model; dropout 0 so that the only difference between the runs is the order of float sums
+FLAGS = ["--steps", "60", *TINY_TRAIN_FLAGS, "--dropout", "0", "--batch-size", "8"]
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,7 @@ from alfredfc.recipe import apply_overrides, load_recipe
 from alfredfc.recipe.detector import DetectorTrainRecipe
 from alfredfc.synth import generate_root
 
+DEMO_RECIPE = RECIPES_DIR / "detector-demo.toml"
 TINY = {
     "model.min_size": 96,
     "model.max_size": 96,
@@ -38,15 +39,17 @@ TINY = {
 
 
 def tiny_recipe(**overrides) -> DetectorTrainRecipe:
-    return apply_overrides(load_recipe(RECIPES_DIR / "detector-demo.toml", DetectorTrainRecipe), {**TINY, **overrides})
+    return apply_overrides(load_recipe(DEMO_RECIPE, DetectorTrainRecipe), {**TINY, **overrides})
 
 
 # The trained fixture: its frame 0 and the pair's two frames, 160 px (the target stays 28x23 px), 80 steps.
 OVERFIT = {"model.min_size": 160, "model.max_size": 160, "train.warmup_iterations": 10, "train.iterations": 80}
 
 
-def set_flags(**overrides) -> list[str]:
-    return [flag for key, value in {**TINY, **overrides}.items() for flag in ("--set", f"{key}={value}")]
+def detector_train(root: Path, out: Path, *flags: str, **overrides) -> int:
+    """`alfredfc detector train` of ROOT into OUT through the CLI, with FLAGS and the TINY settings plus OVERRIDES."""
+    settings = [flag for key, value in {**TINY, **overrides}.items() for flag in ("--set", f"{key}={value}")]
+    return main(["detector", "train", "--alfred-root", str(root), "--out", str(out), *flags, *settings])
 
 
 @pytest.fixture(scope="module")
@@ -62,22 +65,7 @@ def one_episode_root(tmp_path_factory):
 @pytest.fixture(scope="module")
 def trained(one_episode_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("detector") / "run"
-    assert (
-        main(
-            [
-                "detector",
-                "train",
-                "--alfred-root",
-                str(one_episode_root),
-                "--out",
-                str(out),
-                "--recipe",
-                str(RECIPES_DIR / "detector-demo.toml"),
-                *set_flags(**OVERFIT),
-            ]
-        )
-        == 0
-    )
+    assert detector_train(one_episode_root, out, "--recipe", str(DEMO_RECIPE), **OVERFIT) == 0
     return out
 
 
@@ -103,41 +91,14 @@ def test_training_lowers_the_loss_and_writes_the_run(trained):
 
 @pytest.mark.slow
 def test_rerun_of_a_finished_run_trains_nothing(trained, one_episode_root, capsys):
-    assert (
-        main(
-            [
-                "detector",
-                "train",
-                "--alfred-root",
-                str(one_episode_root),
-                "--out",
-                str(trained),
-                "--recipe",
-                str(RECIPES_DIR / "detector-demo.toml"),
-                *set_flags(**OVERFIT),
-            ]
-        )
-        == 0
-    )
+    assert detector_train(one_episode_root, trained, "--recipe", str(DEMO_RECIPE), **OVERFIT) == 0
     assert "already trained" in capsys.readouterr().out
 
 
 @pytest.mark.slow
 def test_another_recipe_in_the_same_folder_is_refused(trained, one_episode_root, capsys):
     assert (
-        main(
-            [
-                "detector",
-                "train",
-                "--alfred-root",
-                str(one_episode_root),
-                "--out",
-                str(trained),
-                "--recipe",
-                str(RECIPES_DIR / "detector-demo.toml"),
-                *set_flags(**{**OVERFIT, "train.iterations": 81}),
-            ]
-        )
+        detector_train(one_episode_root, trained, "--recipe", str(DEMO_RECIPE), **{**OVERFIT, "train.iterations": 81})
         == 1
     )
     assert "--force" in capsys.readouterr().err
@@ -173,20 +134,14 @@ def test_an_interrupted_run_resumes_where_its_checkpoint_left_off(synth_root, tm
 @pytest.mark.slow
 def test_start_weights_of_another_backbone_are_refused(trained, one_episode_root, tmp_path, capsys):
     assert (
-        main(
-            [
-                "detector",
-                "train",
-                "--alfred-root",
-                str(one_episode_root),
-                "--out",
-                str(tmp_path / "r50"),
-                "--weights",
-                str(trained / "detector.pth"),
-                "--backbone",
-                "resnet34",
-                *set_flags(**{"train.iterations": 1}),
-            ]
+        detector_train(
+            one_episode_root,
+            tmp_path / "r50",
+            "--weights",
+            str(trained / "detector.pth"),
+            "--backbone",
+            "resnet34",
+            **{"train.iterations": 1},
         )
         == 1
     )

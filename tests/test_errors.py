@@ -9,7 +9,7 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-from helpers import write_tiny_dataset
+from helpers import quick_train_args, write_tiny_dataset
 
 from alfredfc.cli import main
 from alfredfc.dataset.format import load_contents
@@ -77,29 +77,7 @@ def test_sof_rule_on_a_region_of_the_true_class(tiny, tmp_path):
 @pytest.mark.slow
 def test_evaluate_errors_writes_the_grid_and_csv(built_dataset, tmp_path, capsys):
     run = tmp_path / "run"
-    assert (
-        main(
-            [
-                "train",
-                str(built_dataset),
-                "--run-dir",
-                str(run),
-                "--steps",
-                "4",
-                "--eval-every",
-                "2",
-                "--hidden",
-                "32",
-                "--heads",
-                "4",
-                "--context-regions",
-                "4",
-                "--seeds",
-                "1",
-            ]
-        )
-        == 0
-    )
+    assert main(quick_train_args(built_dataset, run)) == 0
     metrics = json.loads((run / "seed-0" / "metrics.json").read_text())
     capsys.readouterr()
     assert main(["evaluate", str(run), "--errors", str(tmp_path / "errors"), "--max-drawn", "6"]) == 0

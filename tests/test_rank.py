@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from helpers import write_tiny_dataset
+from helpers import quick_train_args, write_tiny_dataset
 
 from alfredfc.cli import main
 from alfredfc.model.config import ModelConfig
@@ -120,29 +120,7 @@ def test_rank_split_ranks_every_instruction_of_every_image_pair(kind, tmp_path):
 @pytest.mark.slow
 def test_rank_command_on_a_trained_run(tmp_path, capsys):
     data = write_tiny_dataset(tmp_path / "data", seed=3, pairs=(8, 4, 4))
-    assert (
-        main(
-            [
-                "train",
-                str(data),
-                "--run-dir",
-                str(tmp_path / "run"),
-                "--steps",
-                "4",
-                "--eval-every",
-                "2",
-                "--hidden",
-                "32",
-                "--heads",
-                "4",
-                "--context-regions",
-                "3",
-                "--seeds",
-                "1",
-            ]
-        )
-        == 0
-    )
+    assert main(quick_train_args(data, tmp_path / "run", context_regions=3)) == 0
     capsys.readouterr()
     assert main(["rank", str(tmp_path / "run"), "--data", str(data), "--pair-index", "1"]) == 0
     result = json.loads(capsys.readouterr().out)

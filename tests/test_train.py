@@ -7,29 +7,10 @@ import sys
 
 import pytest
 import torch
-from helpers import write_tiny_dataset
+from helpers import TINY_TRAIN_FLAGS, quick_train_args, write_tiny_dataset
 
 from alfredfc.cli import main
 from alfredfc.metrics import welch_p_value
-
-TINY_FLAGS = [
-    "--eval-every",
-    "20",
-    "--hidden",
-    "64",
-    "--layers",
-    "2",
-    "--heads",
-    "4",
-    "--context-regions",
-    "4",
-    "--lr",
-    "2e-3",
-    "--max-tokens",
-    "16",
-    "--seeds",
-    "1",
-]  # a tiny model learns the label prior fast at this lr
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +21,7 @@ def tiny(tmp_path_factory):
 @pytest.mark.slow
 def test_short_training_run_loss_falls_and_writes_outputs(tiny, tmp_path, capsys):
     run_dir = tmp_path / "shefu"
-    assert main(["train", str(tiny), "--run-dir", str(run_dir), "--steps", "80", *TINY_FLAGS]) == 0
+    assert main(["train", str(tiny), "--run-dir", str(run_dir), "--steps", "80", *TINY_TRAIN_FLAGS]) == 0
     seed_dir = run_dir / "seed-0"
     metrics = json.loads((seed_dir / "metrics.json").read_text())
     losses = [h["train_loss"] for h in metrics["history"]]
@@ -72,29 +53,7 @@ def test_short_training_run_loss_falls_and_writes_outputs(tiny, tmp_path, capsys
 def test_on_a_default_build_the_counts_satisfy_the_papers_identity(built_dataset, tmp_path, capsys):
     """Every negative (0, 0), each mode 50/50: TP + FN = TN + FP = the test samples, summed over both modes."""
     run_dir = tmp_path / "shefu"
-    assert (
-        main(
-            [
-                "train",
-                str(built_dataset),
-                "--run-dir",
-                str(run_dir),
-                "--steps",
-                "4",
-                "--eval-every",
-                "2",
-                "--hidden",
-                "32",
-                "--heads",
-                "4",
-                "--context-regions",
-                "4",
-                "--seeds",
-                "1",
-            ]
-        )
-        == 0
-    )
+    assert main(quick_train_args(built_dataset, run_dir)) == 0
     metrics = json.loads((run_dir / "seed-0" / "metrics.json").read_text())
     both, samples = metrics["test_confusion"]["both modes"], metrics["test_samples"]
     assert both["tp"] + both["fn"] == both["tn"] + both["fp"] == samples
@@ -107,7 +66,7 @@ def test_on_a_default_build_the_counts_satisfy_the_papers_identity(built_dataset
 @pytest.mark.slow
 def test_resumed_run_equals_the_uninterrupted_one(tiny, tmp_path, capsys):
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
-    flags = [*TINY_FLAGS, "--model", "tdu", "--eval-every", "10"]
+    flags = [*TINY_TRAIN_FLAGS, "--model", "tdu", "--eval-every", "10"]
     assert main(["train", str(tiny), "--run-dir", str(whole), "--steps", "20", *flags]) == 0
     assert main(["train", str(tiny), "--run-dir", str(resumed), "--steps", "10", *flags]) == 0
     assert torch.load(resumed / "seed-0" / "last.pt", weights_only=True)["step"] == 10  # stopped half way
@@ -140,7 +99,7 @@ def test_ablations_train_and_two_seeds_give_mean_and_std(tiny, tmp_path, kind):
                 str(run_dir),
                 "--steps",
                 "10",
-                *TINY_FLAGS,
+                *TINY_TRAIN_FLAGS,
                 "--seeds",
                 "2",
                 "--model",
@@ -155,7 +114,7 @@ def test_ablations_train_and_two_seeds_give_mean_and_std(tiny, tmp_path, kind):
 
 @pytest.mark.slow
 def test_default_is_five_seeds_and_compare_prints_p_value_and_counts(tiny, tmp_path, capsys):
-    flags = [flag for flag in TINY_FLAGS if flag not in ("--seeds", "1")]  # the default: the paper's five runs
+    flags = [flag for flag in TINY_TRAIN_FLAGS if flag not in ("--seeds", "1")]  # the default: the paper's five runs
     for kind in ("shefu", "tdu"):
         assert (
             main(["train", str(tiny), "--run-dir", str(tmp_path / kind), "--model", kind, "--steps", "3", *flags]) == 0
@@ -186,11 +145,15 @@ def test_cli_errors_are_one_line_and_exit_1(tiny, tmp_path, capsys):
     error = capsys.readouterr().err
     assert error.startswith("alfredfc detector eval: error: ") and error.count("\n") == 1, error
     run = tmp_path / "run"
-    assert main(["train", str(tiny), "--run-dir", str(run), "--steps", "2", *TINY_FLAGS, "--eval-every", "1"]) == 0
+    assert (
+        main(["train", str(tiny), "--run-dir", str(run), "--steps", "2", *TINY_TRAIN_FLAGS, "--eval-every", "1"]) == 0
+    )
     last = run / "seed-0" / "last.pt"
     last.write_bytes(last.read_bytes()[:100])  # a checkpoint cut short (the shared resume refuses it)
     capsys.readouterr()
-    assert main(["train", str(tiny), "--run-dir", str(run), "--steps", "3", *TINY_FLAGS, "--eval-every", "1"]) == 1
+    assert (
+        main(["train", str(tiny), "--run-dir", str(run), "--steps", "3", *TINY_TRAIN_FLAGS, "--eval-every", "1"]) == 1
+    )
     error = capsys.readouterr().err
     assert error.startswith(f"alfredfc train: error: {last}: cannot resume from this checkpoint"), error
 
