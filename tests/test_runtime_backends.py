@@ -18,7 +18,8 @@ from alfredfc.detector.model import load_detector
 from alfredfc.detector.onnxruntime import MODEL as ONNX_MODEL
 from alfredfc.detector.onnxruntime import OnnxRuntimeTrunk
 from alfredfc.detector.openvino import XML
-from alfredfc.detector.runtime import CalibrationFrames
+from alfredfc.detector.runtime import CalibrationFrames, require
+from alfredfc.errors import RecipeError
 from alfredfc.recipe import parse_section
 from alfredfc.recipe.detector import DetectorConfig
 
@@ -135,6 +136,18 @@ def test_int8_model_is_cached_under_the_weights_hash(backend, frames, tmp_path, 
     monkeypatch.undo()
     other = load_detector(dataclasses.replace(config, seed=8), CALIBRATION, tmp_path)
     assert len(list(tmp_path.glob(f"*/{model_file}"))) == 2 and other.describe()["weights_source"] == "random-init"
+
+
+@pytest.mark.parametrize("backend", ["onnxruntime-int8", "openvino-int8"])
+def test_int8_without_calibration_frames_is_a_recipe_error(backend, tmp_path):
+    need_runtime(backend)
+    with pytest.raises(RecipeError, match=f"{backend}' needs calibration frames"):
+        load_detector(dataclasses.replace(CONFIG, backend=backend), None, tmp_path)
+
+
+def test_a_missing_runtime_says_what_to_install():
+    with pytest.raises(RecipeError, match=r"'openvino-int8' needs no_such_runtime: pip install 'alfredfc\[cpu-fast\]'"):
+        require("no_such_runtime", "openvino-int8")
 
 
 def test_backend_is_checked_by_the_recipe():

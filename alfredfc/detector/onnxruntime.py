@@ -13,42 +13,30 @@ free; the quantised model is cached in ``cache`` (the caller keys it by the trun
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from alfredfc.detector.runtime import DetectorTrunk, as_tensors, require, save_whole
-from alfredfc.errors import RecipeError
+from alfredfc.detector.runtime import RuntimeTrunk, as_tensors, require, save_whole
 
 MODEL = "trunk.onnx"
 
 
-class OnnxRuntimeTrunk:
-    """A callable like the ``DetectorTrunk``: a float32 NCHW batch -> its flat tuple of float32 tensors."""
+class OnnxRuntimeTrunk(RuntimeTrunk):
+    """The trunk exported to ONNX (and quantised for int8), run by an ONNX Runtime CPU session."""
 
-    PACKAGES = ("onnxruntime", "onnx")  # their versions decide the outputs
+    PACKAGES = ("onnxruntime", "onnx")
 
-    def __init__(
-        self,
-        trunk: DetectorTrunk,
-        backend: str,
-        sample: torch.Tensor,
-        calibration: Callable[[], list[torch.Tensor]] | None,
-        cache: Path | None,
-        threads: int,
-    ):
-        ort = require("onnxruntime", backend)
-        self.backend = backend
-        self.threads = threads
+    def _prepare(self, trunk, sample, calibration, cache) -> None:
+        ort = require("onnxruntime", self.backend)
         if cache is None:  # made for this process only
             with tempfile.TemporaryDirectory() as work:
                 model = self._load_or_make(trunk, sample, calibration, Path(work) / "model").read_bytes()
         else:
             model = self._load_or_make(trunk, sample, calibration, cache).read_bytes()
         options = ort.SessionOptions()
-        options.intra_op_num_threads = threads
+        options.intra_op_num_threads = self.threads
         options.inter_op_num_threads = 1
         self._session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
@@ -61,10 +49,6 @@ class OnnxRuntimeTrunk:
     def _load_or_make(self, trunk, sample, calibration, folder: Path) -> Path:
         if (folder / MODEL).is_file():
             return folder / MODEL
-        if self.backend == "onnxruntime-int8" and calibration is None:
-            raise RecipeError(
-                "detector backend 'onnxruntime-int8' needs calibration frames (a build gives them from its root)"
-            )
 
         def write(target: Path) -> None:
             exported = target / "float.onnx"

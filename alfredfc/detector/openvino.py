@@ -18,37 +18,23 @@ resize to one).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from pathlib import Path
-
 import numpy as np
 import torch
 
-from alfredfc.detector.runtime import DetectorTrunk, as_tensors, require, save_whole
-from alfredfc.errors import RecipeError
+from alfredfc.detector.runtime import RuntimeTrunk, as_tensors, require, save_whole
 
 # backend name -> OpenVINO's inference precision hint (None: OpenVINO's default for the CPU)
 PRECISIONS = {"openvino-f32": "f32", "openvino-bf16": "bf16", "openvino-int8": None}
 XML = "trunk.xml"
 
 
-class OpenVinoTrunk:
-    """A callable like the ``DetectorTrunk``: a float32 NCHW batch -> its flat tuple of float32 tensors."""
+class OpenVinoTrunk(RuntimeTrunk):
+    """The trunk compiled by OpenVINO, in the backend's precision."""
 
-    PACKAGES = ("openvino", "nncf")  # their versions decide the outputs
+    PACKAGES = ("openvino", "nncf")
 
-    def __init__(
-        self,
-        trunk: DetectorTrunk,
-        backend: str,
-        sample: torch.Tensor,
-        calibration: Callable[[], list[torch.Tensor]] | None,
-        cache: Path | None,
-        threads: int,
-    ):
-        self._ov = require("openvino", backend)
-        self.backend = backend
-        self.threads = threads
+    def _prepare(self, trunk, sample, calibration, cache) -> None:
+        self._ov = require("openvino", self.backend)
         self._core = self._ov.Core()
         self._compiled: dict[tuple[int, ...], object] = {}
         self._model = self._load_or_make(trunk, sample, calibration, cache)
@@ -75,10 +61,6 @@ class OpenVinoTrunk:
     def _load_or_make(self, trunk, sample, calibration, cache):
         if self.backend != "openvino-int8":
             return self._convert(trunk, sample)
-        if calibration is None:
-            raise RecipeError(
-                "detector backend 'openvino-int8' needs calibration frames (a build gives them from its root)"
-            )
         path = cache / XML if cache is not None else None
         if path is not None and path.is_file():
             return self._core.read_model(path)

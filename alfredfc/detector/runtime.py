@@ -42,6 +42,41 @@ class DetectorTrunk(torch.nn.Module):
         return (*maps, *objectness, *deltas)
 
 
+class RuntimeTrunk:
+    """A ``DetectorTrunk`` made over for a runtime: called like it (a float32 NCHW batch -> its flat tuple, as
+    float32 torch tensors). A runtime module subclasses it: ``PACKAGES`` (whose versions decide the outputs),
+    ``_prepare`` (convert, quantise with ``calibration()``'s transformed frames for int8, cache in ``cache``),
+    ``__call__`` and ``float_precision`` (what its float layers run in on this CPU)."""
+
+    PACKAGES: tuple[str, ...] = ()
+
+    def __init__(
+        self,
+        trunk: DetectorTrunk,
+        backend: str,
+        sample: torch.Tensor,
+        calibration: Callable[[], list[torch.Tensor]] | None,
+        cache: Path | None,
+        threads: int,
+    ):
+        self.backend = backend
+        self.threads = threads
+        if backend.endswith("int8") and calibration is None:
+            raise RecipeError(
+                f"detector backend {backend!r} needs calibration frames (a build gives them from its root)"
+            )
+        self._prepare(trunk, sample, calibration, cache)
+
+    def __call__(self, batch: torch.Tensor) -> list[torch.Tensor]:
+        raise NotImplementedError
+
+    def float_precision(self) -> str:
+        raise NotImplementedError
+
+    def _prepare(self, trunk: DetectorTrunk, sample: torch.Tensor, calibration, cache: Path | None) -> None:
+        raise NotImplementedError
+
+
 def require(package: str, backend: str):
     """The runtime's module, or a RecipeError saying what to install."""
     try:
