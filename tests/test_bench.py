@@ -72,32 +72,20 @@ def test_bench_detect_reports_matches_when_settings_differ():
     assert "naive detections matched by the stage" in run_bench("bench_detect.py", *tiny)[-1]
 
 
+# a tiny detector against a backend: float32, bfloat16 and the backend only (no naive loop)
+TINY_BACKEND_RUN = (
+    *("--frames", "2", "--backbone", "resnet18", "--min-size", "96", "--max-size", "96", "--proposals", "50"),
+    *("--threads", "2", "--skip-naive", "--score-threshold", "0.0"),
+)
+
+
 @pytest.mark.slow
 def test_bench_detect_holds_a_backend_against_float32_and_bfloat16():
     pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
-    tiny = (
-        "--frames",
-        "2",
-        "--backbone",
-        "resnet18",
-        "--min-size",
-        "96",
-        "--max-size",
-        "96",
-        "--proposals",
-        "50",
-        "--threads",
-        "2",
-        "--skip-naive",
-        "--score-threshold",
-        "0.0",
-        "--calibration-frames",
-        "2",
-        "--backend",
-        "onnxruntime-int8",
+    lines = run_bench(
+        "bench_detect.py", *TINY_BACKEND_RUN, "--calibration-frames", "2", "--backend", "onnxruntime-int8"
     )
-    lines = run_bench("bench_detect.py", *tiny)
     rows = {line.split()[0]: line for line in lines if "frames/s" in line}
     assert set(rows) == {"float32", "bfloat16", "onnxruntime-int8"}
     assert "float32 detections matched" in rows["onnxruntime-int8"] and "fc6 rel. error" in rows["bfloat16"]
@@ -108,10 +96,7 @@ def test_bench_detect_holds_a_backend_against_float32_and_bfloat16():
 def test_bench_detect_takes_frames_and_ground_truth_from_a_root_and_measures_the_floor(synth_root):
     pytest.importorskip("openvino")
     lines = run_bench(
-        "bench_detect.py",
-        *("--frames", "2", "--backbone", "resnet18", "--min-size", "96", "--max-size", "96", "--proposals", "50"),
-        *("--threads", "2", "--skip-naive", "--score-threshold", "0.0", "--backend", "openvino-bf16", "--floor"),
-        *("--alfred-root", str(synth_root)),
+        "bench_detect.py", *TINY_BACKEND_RUN, "--backend", "openvino-bf16", "--floor", "--alfred-root", str(synth_root)
     )
     rows = {line.split()[0]: line for line in lines if "frames/s" in line}
     assert set(rows) == {"float32", "bfloat16", "maps", "openvino-bf16"}

@@ -89,8 +89,10 @@ class RegionDetector:
         self._weights = weights
         self._calibration = calibration
         self._backbone_net = inference_backbone(model.backbone)
-        self._map_names: list[str] = []
-        self._runtime = None if config.backend == "torch" else self._runtime_trunk(calibration, cache_dir)
+        # a runtime's trunk, and the names of the FPN maps among its outputs (torch: None, [])
+        self._runtime, self._map_names = (
+            (None, []) if config.backend == "torch" else self._runtime_trunk(calibration, cache_dir)
+        )
         # the box head in the runtime's float precision: bfloat16 where the trunk's float layers are (AMX's matrix
         # products), so that it does not become the stage's cost once the trunk is fast
         self._bf16_box_head = self._runtime is not None and self._runtime.float_precision() == "bf16"
@@ -177,12 +179,13 @@ class RegionDetector:
         }
 
     def _runtime_trunk(self, calibration: CalibrationFrames | None, cache_dir: Path | None):
-        """The trunk on the backend's runtime; int8 calibrated on the transformed calibration frames."""
+        """The trunk on the backend's runtime (int8 calibrated on the transformed calibration frames) and the names
+        of its FPN maps."""
         runtime = RUNTIMES[self.config.backend.split("-")[0]]
         trunk = DetectorTrunk(self._backbone_net, self.model.rpn.head).eval()
         with torch.no_grad():
             sample = self._transform([np.zeros((300, 300, 3), np.uint8)]).tensors
-            self._map_names = list(self._backbone_net(sample).keys())
+            map_names = list(self._backbone_net(sample).keys())
         transformed = None
         if calibration is not None:
 
@@ -193,7 +196,7 @@ class RegionDetector:
         cache = None
         if cache_dir is not None and self.config.backend.endswith("int8"):
             cache = cache_dir / cache_key(trunk, self.config.backend, calibration, sample.shape[-2:], runtime.PACKAGES)
-        return runtime(trunk, self.config.backend, sample, transformed, cache, torch.get_num_threads())
+        return runtime(trunk, self.config.backend, sample, transformed, cache, torch.get_num_threads()), map_names
 
     def _transform(self, frames: Sequence[np.ndarray]):
         tensors = [torch.from_numpy(f).to(self.device).permute(2, 0, 1).float().div_(255.0) for f in frames]

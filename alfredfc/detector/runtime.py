@@ -26,9 +26,9 @@ class DetectorTrunk(torch.nn.Module):
     """What a runtime backend runs: the folded backbone + FPN and the RPN head's convolutions, a float32 NCHW batch
     in, one flat tuple out: the FPN maps, then each level's objectness, then each level's box deltas.
 
-    These convolutions hold nearly all of the arithmetic (at 800 px the RPN head's 3x3 convolution alone is a third
-    of a ResNet-50 FPN's multiply-adds); what stays torch's (anchors, proposal top-n and NMS, RoI pooling, the
-    detections' NMS) is cheap, data-dependent and exact in float32.
+    These convolutions hold nearly all of the arithmetic (at 800x800 the RPN head's 3x3 convolution alone is 31
+    GMAC, by count, beside the ResNet-50 backbone + FPN's 88); what stays torch's (anchors, proposal top-n and NMS,
+    RoI pooling, the detections' NMS) is cheap, data-dependent and exact in float32.
     """
 
     def __init__(self, backbone: torch.nn.Module, rpn_head: torch.nn.Module):
