@@ -46,7 +46,7 @@ from torch.nn.utils.fusion import fuse_conv_bn_weights
 from torchvision.models.detection import fasterrcnn_resnet50_fpn
 from torchvision.models.detection.backbone_utils import resnet_fpn_backbone
 from torchvision.models.detection.faster_rcnn import FasterRCNN
-from torchvision.models.detection.rpn import concat_box_prediction_layers
+from torchvision.models.detection.rpn import AnchorGenerator, RPNHead, concat_box_prediction_layers
 from torchvision.models.detection.transform import resize_boxes
 from torchvision.ops.misc import FrozenBatchNorm2d
 
@@ -62,7 +62,7 @@ from alfredfc.detector.runtime import (
     calibration_frames,
     package_versions,
 )
-from alfredfc.detector.weights import DetectorWeights, resolve_weights
+from alfredfc.detector.weights import ANCHOR_LAYOUTS, DetectorWeights, resolve_weights
 from alfredfc.errors import DetectorWeightsError, RecipeError
 from alfredfc.recipe.detector import AMP_PRECISIONS, BACKBONES, DetectorConfig
 
@@ -153,6 +153,9 @@ class RegionDetector:
             "weights_sha256": weights.sha256,
             "seed": self.config.seed if weights.source == "random-init" else None,
             "num_classes": len(self.class_names),
+            "classes_preset": weights.classes_preset,
+            "classes_path": str(self.config.classes) if self.config.classes and not weights.classes_preset else None,
+            "layout": weights.layout.describe() if weights.state_dict is not None else None,
             "batch_norm_eps": weights.batch_norm_eps,
             **{f.name: getattr(self.config, f.name) for f in fields(self.config) if "fasterrcnn" in f.metadata},
             "batch_size": self.config.batch_size,
@@ -296,12 +299,18 @@ class RegionDetector:
         return results
 
 
-def detector_model(backbone: str, num_classes: int, **options) -> FasterRCNN:
-    """An untrained FasterRCNN v1 on ``backbone`` (see BACKBONES); ``options`` are FasterRCNN's keyword arguments.
+def detector_model(backbone: str, num_classes: int, anchors: str = "torchvision", **options) -> FasterRCNN:
+    """An untrained FasterRCNN v1 on ``backbone`` (see BACKBONES) with the RPN of the ``anchors`` layout
+    (``ANCHOR_LAYOUTS``: the generator and an ``RPNHead`` with as many anchors per location); ``options`` are
+    FasterRCNN's keyword arguments.
 
     Without pretrained weights torchvision uses trainable BatchNorm2d everywhere; the smaller backbones do the same,
     so one state-dict layout and one eps rule hold for all of them.
     """
+    if anchors != "torchvision":
+        layout = ANCHOR_LAYOUTS[anchors]
+        options["rpn_anchor_generator"] = AnchorGenerator(sizes=layout.sizes, aspect_ratios=layout.aspect_ratios)
+        options["rpn_head"] = RPNHead(256, layout.per_location())  # 256: the FPN's channels
     if backbone == "resnet50":
         return fasterrcnn_resnet50_fpn(weights=None, weights_backbone=None, num_classes=num_classes, **options)
     if backbone not in BACKBONES:
@@ -324,7 +333,7 @@ def load_detector(
     if device.type == "cuda" and not torch.cuda.is_available():
         raise RecipeError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
     weights = resolve_weights(config.weights, config.classes, config.random_init)
-    options = config.fasterrcnn_options()
+    options = {**config.fasterrcnn_options(), "anchors": weights.layout.anchors}
     if weights.state_dict is None:
         with torch.random.fork_rng(devices=[]):  # seeded without touching the caller's generator
             torch.manual_seed(config.seed)
@@ -334,9 +343,10 @@ def load_detector(
         try:
             model.load_state_dict(weights.state_dict)
         except RuntimeError as error:
+            found = ", ".join(f"{k} {v}" for k, v in weights.layout.describe().items())
             raise DetectorWeightsError(
-                f"{weights.path}: does not fit a {config.backbone} FPN Faster R-CNN "
-                f"(is detector.backbone right?): {error}"
+                f"{weights.path}: does not fit a {config.backbone} FPN Faster R-CNN with the layout found "
+                f"({found}; is detector.backbone right?): {error}"
             ) from error
     for module in model.modules():
         if isinstance(module, torch.nn.BatchNorm2d):

@@ -1,0 +1,184 @@
+"""The ALFRED-trained detectors the community publishes (MOCA, E.T., ALFWorld, FILM), loaded from fakes in each
+publisher's exact layout: built with torchvision's constructors (``weights=None``, random weights), with the
+publisher's anchors and class count, their backbone's frozen BatchNorm (torchvision <= 0.8's FrozenBatchNorm2d: no
+``num_batches_tracked``), the key names of the torchvision they trained with (0.4-0.8: ``fpn.inner_blocks.0.weight``,
+``rpn.head.conv.weight``, ``mask_head.mask_fcn1.weight``, module version 1) and saved as they saved them
+(``torch.save(model.state_dict(), path)``; torch < 1.6's legacy format for MOCA's torch 1.5 and ALFWorld's 1.2)."""
+
+from __future__ import annotations
+
+import collections
+import re
+
+import numpy as np
+import pytest
+import torch
+from torchvision.models import resnet50
+from torchvision.models.detection import MaskRCNN
+from torchvision.models.detection.backbone_utils import _resnet_fpn_extractor
+from torchvision.models.detection.rpn import AnchorGenerator, RPNHead
+from torchvision.ops.misc import FrozenBatchNorm2d
+
+from alfredfc.alfred.types import OBJECT_TYPES
+from alfredfc.detector.model import load_detector
+from alfredfc.detector.weights import ANCHOR_LAYOUTS, coco_class_names, save_class_names
+from alfredfc.errors import DetectorWeightsError
+from alfredfc.recipe.detector import DetectorConfig
+from alfredfc.recipe.published import CLASS_PRESETS, COCO_CLASSES, named_types
+
+# publisher -> (its preset, anchors, torch < 1.6 legacy file format)
+PUBLISHERS = {
+    "moca": ("moca", "torchvision", True),  # gistvision/moca: torch 1.5.0, torchvision 0.6.0
+    "et": ("et", "torchvision", False),  # alexpashevich/E.T.: torch 1.7.1, torchvision 0.8.2
+    "alfworld": ("alfworld-objects", "alfworld", True),  # alfworld/alfworld 0.2.2: torch 1.2.0, torchvision 0.4.0
+    "film": ("film-receptacles", "alfworld", False),  # soyeonm/FILM: torch 1.6.0
+}
+ANSWER = 5  # the label the fakes' box predictor is made to answer, so that detections exist with random weights
+SMALL = {"min_size": 160, "max_size": 160, "score_threshold": 0.01}
+
+
+def publisher_model(num_classes: int, anchors: str) -> MaskRCNN:
+    """``maskrcnn_resnet50_fpn`` as torchvision <= 0.8 built it (FrozenBatchNorm2d backbone, 3 trainable layers),
+    with ALFWorld's ``get_model_instance_segmentation`` anchors and RPN head where ``anchors`` says so."""
+    options = {}
+    if anchors == "alfworld":
+        layout = ANCHOR_LAYOUTS["alfworld"]
+        options["rpn_anchor_generator"] = AnchorGenerator(layout.sizes, layout.aspect_ratios)
+        options["rpn_head"] = RPNHead(256, layout.per_location())
+    torch.manual_seed(0)
+    backbone = _resnet_fpn_extractor(resnet50(weights=None, norm_layer=FrozenBatchNorm2d), 3)
+    model = MaskRCNN(backbone, num_classes=num_classes, **options)
+    with torch.no_grad():  # the box predictor answers ANSWER with a high score for every proposal
+        model.roi_heads.box_predictor.cls_score.bias[ANSWER] = 8.0
+    return model.eval()
+
+
+LEGACY_NAMES = (
+    (r"^(backbone\.fpn\.(?:inner|layer)_blocks\.\d+)\.0\.", r"\1."),
+    (r"^rpn\.head\.conv\.0\.0\.", "rpn.head.conv."),
+    (r"^roi_heads\.mask_head\.(\d+)\.0\.", lambda m: f"roi_heads.mask_head.mask_fcn{int(m.group(1)) + 1}."),
+)
+
+
+def legacy_state_dict(model: torch.nn.Module) -> collections.OrderedDict:
+    """The state dict under torchvision <= 0.8's key names and module versions (the inverse of torchvision's own
+    ``_load_from_state_dict`` upgrades)."""
+    state = collections.OrderedDict()
+    for key, value in model.state_dict().items():
+        for pattern, replacement in LEGACY_NAMES:
+            key = re.sub(pattern, replacement, key)
+        state[key] = value
+    state._metadata = collections.OrderedDict(
+        (prefix, {"version": 1}) for prefix in model.state_dict()._metadata
+    )  # every module of those versions was version 1
+    return state
+
+
+def save_as_publisher(publisher: str, path, num_classes: int | None = None):
+    preset, anchors, legacy = PUBLISHERS[publisher]
+    model = publisher_model(num_classes or len(CLASS_PRESETS[preset].names), anchors)
+    torch.save(legacy_state_dict(model), path, _use_new_zipfile_serialization=not legacy)
+    return model
+
+
+@pytest.fixture(scope="module")
+def fakes(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("published")
+    models = {}
+    for publisher in PUBLISHERS:
+        models[publisher] = save_as_publisher(publisher, folder / f"{publisher}.pth")
+    return folder, models
+
+
+def frame(seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 255, (300, 300, 3), dtype=np.uint8)
+
+
+def test_the_presets_are_the_publishers_lists_with_alfworlds_off_by_one():
+    assert coco_class_names() == COCO_CLASSES
+    moca = CLASS_PRESETS["moca"].names
+    assert len(moca) == 119 and moca[1 : 1 + len(OBJECT_TYPES)] == OBJECT_TYPES
+    assert moca[109:] == ("AppleSliced", "ShowerCurtain", "TomatoSliced", "LettuceSliced", "Lamp", "ShowerHead",
+                          "EggCracked", "BreadSliced", "PotatoSliced", "Faucet")  # fmt: skip
+    assert len(CLASS_PRESETS["et"].names) == 89 and CLASS_PRESETS["et"].names[1:3] == ("AlarmClock", "Apple")
+    # ALFWorld trains sorted class k as label k: AlarmClock (k = 0) is background, label 1 is Apple, the last unused
+    objects = CLASS_PRESETS["alfworld-objects"].names
+    assert len(objects) == 74 and objects[:3] == ("__background__", "Apple", "AppleSliced") and objects[-1] == "N/A"
+    assert "AlarmClock" not in named_types(objects) and "Apple" in named_types(objects)
+    receptacles = CLASS_PRESETS["alfworld-receptacles"].names
+    assert len(receptacles) == 33 and receptacles[1] == "Bathtub" and "ArmChair" not in named_types(receptacles)
+    assert CLASS_PRESETS["film-receptacles"].names == receptacles
+    assert {"Sofa", "ArmChair", "SinkBasin", "Fridge"} <= named_types(COCO_CLASSES)
+    assert not {"Cabinet", "CounterTop", "Drawer", "Shelf"} & named_types(COCO_CLASSES)
+
+
+@pytest.mark.parametrize("publisher", list(PUBLISHERS))
+def test_each_publishers_file_loads_strictly_with_its_layout(fakes, publisher):
+    folder, models = fakes
+    preset, anchors, _ = PUBLISHERS[publisher]
+    config = DetectorConfig(weights=folder / f"{publisher}.pth", classes=preset, **SMALL)
+    detector = load_detector(config)
+    described = detector.describe()
+    assert described["classes_preset"] == preset and described["num_classes"] == len(CLASS_PRESETS[preset].names)
+    assert described["layout"] == {
+        "model": "Mask R-CNN (mask head not used)",
+        "anchors": anchors,
+        "anchors_per_location": 3 if anchors == "torchvision" else 32,
+        "num_classes": len(CLASS_PRESETS[preset].names),
+        "frozen_batch_norm": True,
+    }
+    assert described["batch_norm_eps"] == 0.0  # torchvision <= 0.8's FrozenBatchNorm2d had none
+    # every tensor the regions use is the publisher's (the key renames undone by torchvision's own upgrades)
+    theirs = models[publisher].state_dict()
+    for key, value in detector.model.state_dict().items():
+        if not key.endswith("num_batches_tracked"):
+            assert torch.equal(value, theirs[key]), key
+    assert detector.model.rpn.anchor_generator.sizes == ANCHOR_LAYOUTS[anchors].sizes
+
+    frames = [frame(1), frame(2)]
+    regions = detector.detect(frames)
+    for found in regions:
+        assert len(found.boxes) and found.features.shape == (len(found.boxes), 1024)
+        assert (found.features >= 0).all() and ANSWER in set(found.classes)
+    assert detector.class_names[ANSWER] == CLASS_PRESETS[preset].names[ANSWER]
+    given = detector.regions_for_boxes(frames, [regions[0].boxes[:3], regions[1].boxes[:2]], [[1, 2, 3], [4, 5]])
+    assert given[0].features.shape == (3, 1024) and given[1].features.shape == (2, 1024)
+    assert np.allclose(given[0].features, regions[0].features[:3], atol=1e-4)  # the same head at the same boxes
+
+
+def test_a_class_names_file_serves_as_well_as_a_preset(fakes, tmp_path):
+    folder, _ = fakes
+    names = tmp_path / "alfworld.classes.txt"
+    save_class_names(names, CLASS_PRESETS["alfworld-objects"].names)
+    detector = load_detector(DetectorConfig(weights=folder / "alfworld.pth", classes=names, **SMALL))
+    assert detector.describe()["classes_preset"] is None and detector.describe()["classes_path"] == str(names)
+    assert detector.class_names == CLASS_PRESETS["alfworld-objects"].names
+
+
+def test_other_layouts_are_refused_saying_what_was_found(fakes, tmp_path):
+    folder, _ = fakes
+    with pytest.raises(
+        DetectorWeightsError, match=r"119 classes but the class names list 74 \(preset 'alfworld-objects'\)"
+    ):
+        load_detector(DetectorConfig(weights=folder / "moca.pth", classes="alfworld-objects", **SMALL))
+    model = publisher_model(10, "torchvision")
+    odd = model.state_dict()
+    odd["rpn.head.cls_logits.weight"] = torch.zeros(15, 256, 1, 1)
+    torch.save(odd, tmp_path / "odd.pth")
+    with pytest.raises(DetectorWeightsError, match=r"15 anchors per location .*3 \(torchvision\), 32 \(alfworld\)"):
+        load_detector(DetectorConfig(weights=tmp_path / "odd.pth", classes="moca", **SMALL))
+    torch.save(resnet50(weights=None).state_dict(), tmp_path / "classifier.pth")
+    with pytest.raises(DetectorWeightsError, match=r"not a torchvision Faster/Mask R-CNN state dict: no box predictor"):
+        load_detector(DetectorConfig(weights=tmp_path / "classifier.pth", classes="moca", **SMALL))
+    broken = model.state_dict()
+    del broken["roi_heads.box_head.fc6.weight"]
+    save_class_names(tmp_path / "ten.txt", ["__background__", *OBJECT_TYPES[:9]])
+    torch.save(broken, tmp_path / "broken.pth")
+    with pytest.raises(DetectorWeightsError, match=r"(?s)anchors torchvision.*Missing key.*fc6\.weight"):
+        load_detector(DetectorConfig(weights=tmp_path / "broken.pth", classes=tmp_path / "ten.txt", **SMALL))
+
+
+def test_a_published_preset_without_weights_names_the_download(tmp_path, monkeypatch):
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path))
+    with pytest.raises(DetectorWeightsError, match=r"run `alfredfc weights download moca`"):
+        load_detector(DetectorConfig(classes="moca"))
