@@ -8,11 +8,14 @@ publisher's anchors and class count, their backbone's frozen BatchNorm (torchvis
 from __future__ import annotations
 
 import collections
+import hashlib
+import json
 import re
 
 import numpy as np
 import pytest
 import torch
+from helpers import build_args
 from torchvision.models import resnet50
 from torchvision.models.detection import MaskRCNN
 from torchvision.models.detection.backbone_utils import _resnet_fpn_extractor
@@ -20,6 +23,7 @@ from torchvision.models.detection.rpn import AnchorGenerator, RPNHead
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from alfredfc.alfred.types import OBJECT_TYPES
+from alfredfc.cli import main
 from alfredfc.detector.model import load_detector
 from alfredfc.detector.weights import ANCHOR_LAYOUTS, coco_class_names, save_class_names
 from alfredfc.errors import DetectorWeightsError
@@ -182,3 +186,56 @@ def test_a_published_preset_without_weights_names_the_download(tmp_path, monkeyp
     monkeypatch.setenv("TORCH_HOME", str(tmp_path))
     with pytest.raises(DetectorWeightsError, match=r"run `alfredfc weights download moca`"):
         load_detector(DetectorConfig(classes="moca"))
+
+
+def detector_build_args(root, out, weights, classes, source="fasterrcnn_resnet50_fpn"):
+    return build_args(
+        root,
+        out,
+        "--detector",
+        source,
+        "--detector-weights",
+        str(weights),
+        "--detector-classes",
+        str(classes),
+        "--set",
+        "detector.random_init=false",
+        *(item for key, value in SMALL.items() for item in ("--set", f"detector.{key}={value}")),
+    )
+
+
+@pytest.mark.slow
+def test_cli_builds_with_a_moca_file_and_the_moca_preset(fakes, synth_root, tmp_path):
+    folder, _ = fakes
+    out = tmp_path / "moca-build"
+    assert main(detector_build_args(synth_root, out, folder / "moca.pth", "moca")) == 0
+    detector = json.loads((out / "manifest.json").read_text())["detector"]
+    assert detector["num_classes"] == 119 and detector["classes_preset"] == "moca"
+    assert detector["layout"]["anchors"] == "torchvision" and detector["layout"]["model"].startswith("Mask R-CNN")
+    assert detector["weights_sha256"] == hashlib.sha256((folder / "moca.pth").read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+def test_cli_builds_with_an_alfworld_file_and_a_class_names_file(fakes, synth_root, tmp_path):
+    """The oracle's boxes (ALFRED types mapped onto ALFWorld's label names) with the features of ALFWorld's head."""
+    folder, _ = fakes
+    names = tmp_path / "alfworld.classes.txt"
+    save_class_names(names, CLASS_PRESETS["alfworld-objects"].names)
+    out = tmp_path / "alfworld-build"
+    assert main(detector_build_args(synth_root, out, folder / "alfworld.pth", names, source="oracle")) == 0
+    detector = json.loads((out / "manifest.json").read_text())["detector"]
+    assert detector["num_classes"] == 74 and detector["classes_preset"] is None
+    assert detector["classes_path"] == str(names) and detector["layout"]["anchors_per_location"] == 32
+    assert main(["validate", str(out)]) == 0
+
+
+@pytest.mark.slow
+def test_detector_eval_runs_a_published_file_end_to_end(fakes, synth_root, tmp_path, capsys):
+    folder, _ = fakes
+    figures = tmp_path / "eval.json"
+    argv = ["detector", "eval", "--alfred-root", str(synth_root), "--weights", str(folder / "film.pth")]
+    argv += ["--classes", "film-receptacles", "--min-size", "160", "--max-size", "160", "--frame-stride", "50"]
+    assert main([*argv, "--json", str(figures)]) == 0
+    assert "ground truth found at IoU >= 0.7" in capsys.readouterr().out
+    evaluation = json.loads(figures.read_text())
+    assert set(evaluation["coco"]) >= {"AP", "AP50"} and evaluation["recall"]["train"]["pairs"] > 0

@@ -44,11 +44,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     evaluate.add_argument("--alfred-root", type=Path, required=True)
     evaluate.add_argument("--weights", type=Path, required=True, help="detector.pth of `detector train`")
-    evaluate.add_argument("--classes", type=Path, help="class names (default: beside the weights)")
+    evaluate.add_argument(
+        "--classes",
+        type=Path,
+        help="class names: a preset (moca, et, alfworld-objects, ...) or a file (default: beside the weights)",
+    )
     evaluate.add_argument("--splits", nargs="+", default=list(TRAIN_VALID_SPLITS))
     evaluate.add_argument("--backbone", choices=BACKBONES, help="default: from recipe.json beside the weights")
     evaluate.add_argument("--frame-stride", type=COUNT, default=5, help="COCO frames: every Nth replayed frame")
     evaluate.add_argument("--positive-iou", type=number(above=0, high=1), default=0.7)
+    evaluate.add_argument(
+        "--min-size", type=COUNT, help="detector input size (default: recipe.json beside the weights, else 800)"
+    )
+    evaluate.add_argument(
+        "--max-size",
+        type=COUNT,
+        help="detector input size, longer side (default: recipe.json beside the weights, else 1333)",
+    )
     evaluate.add_argument("--device", help="cpu or cuda")
     evaluate.add_argument("--threads", type=THREADS)
     evaluate.add_argument("--json", type=Path, help="also write the figures to this JSON file")
@@ -87,7 +99,14 @@ def run_eval(args: argparse.Namespace) -> int:
     from alfredfc.detector.evaluate import EvalRequest, evaluate_detector, format_evaluation, trained_detector_config
     from alfredfc.detector.model import load_detector
 
-    config = trained_detector_config(args.weights, args.classes, backbone=args.backbone, device=args.device)
+    config = trained_detector_config(
+        args.weights,
+        args.classes,
+        backbone=args.backbone,
+        device=args.device,
+        min_size=args.min_size,
+        max_size=args.max_size,
+    )
     request = EvalRequest(
         args.alfred_root, tuple(args.splits), frame_stride=args.frame_stride, positive_iou=args.positive_iou
     )
