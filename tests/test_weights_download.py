@@ -8,6 +8,7 @@ import http.server
 import os
 import re
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -155,3 +156,55 @@ def test_the_builds_missing_weights_error_names_the_command(tmp_path, monkeypatc
     monkeypatch.setenv("TORCH_HOME", str(tmp_path))
     with pytest.raises(DetectorWeightsError, match="run `alfredfc weights download`"):
         resolve_weights(None, None, False)
+
+
+def test_cli_fetches_a_published_file_records_its_sha256_and_pins_it(server, tmp_path, monkeypatch, capsys):
+    """MOCA's file (no published hash): resumed, its sha256 printed and recorded, checked on every later run; the
+    build's moca preset then finds it."""
+    from alfredfc.detector.download import recorded_sha256
+    from alfredfc.detector.weights import hub_checkpoint, resolve_weights
+    from alfredfc.errors import DetectorWeightsError
+
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
+    dest, digest = hub_checkpoint("weight_maskrcnn.pt"), hashlib.sha256(PAYLOAD).hexdigest()
+    argv = ["weights", "download", "moca", "--url", server.url("weight_maskrcnn.pt")]
+    server.cut = 70_000
+    assert main(argv) == 1
+    assert "rerun the same command to resume" in capsys.readouterr().err
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert server.ranges == [None, "bytes=70000-"] and dest.read_bytes() == PAYLOAD
+    assert f"sha256 {digest}" in printed and f"pin it with --sha256 {digest}" in printed
+    assert recorded_sha256(dest).read_text() == f"{digest}  weight_maskrcnn.pt\n"
+    assert main(argv) == 0 and server.ranges == [None, "bytes=70000-"]  # there and as recorded: not fetched again
+    with pytest.raises(DetectorWeightsError, match=f"{dest}: not a torch state dict"):
+        resolve_weights(None, Path("moca"), False)  # the preset finds the downloaded file
+
+    dest.write_bytes(b"changed")
+    assert main(argv) == 1
+    assert f"does not start with the recorded {digest}" in capsys.readouterr().err
+
+    # a pinned hash: what arrives must have it, else it is deleted
+    dest.unlink()
+    recorded_sha256(dest).unlink()
+    assert main([*argv, "--sha256", "00000000", "--no-progress"]) == 1
+    assert "does not start with the pinned (--sha256) prefix 00000000" in capsys.readouterr().err
+    assert not dest.exists() and not partial_path(dest).exists()
+    assert main([*argv, "--sha256", digest[:12].upper(), "--no-progress"]) == 0
+    assert "pin it with" not in capsys.readouterr().out and dest.read_bytes() == PAYLOAD
+
+
+def test_the_recipe_of_a_published_preset_downloads_that_file(server, tmp_path, monkeypatch, capsys):
+    from alfredfc.paths import RECIPES_DIR
+
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
+    recipe = RECIPES_DIR / "alfred-fc-alfred-detector.toml"
+    assert main(["weights", "download", "--recipe", str(recipe), "--url", server.url("x"), "--no-progress"]) == 0
+    assert "weight_maskrcnn.pt: sha256" in capsys.readouterr().out
+
+
+def test_download_help_names_every_published_file(capsys):
+    with pytest.raises(SystemExit):
+        main(["weights", "download", "--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in ("coco", "moca", "alfworld-objects"))
