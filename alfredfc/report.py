@@ -21,14 +21,17 @@ import cv2
 import numpy as np
 
 import alfredfc
+from alfredfc.alfred.manifest import task_type_of
 from alfredfc.dataset.format import FRAMES, SPLITS, Contents, load_region_array
 from alfredfc.dataset.io import write_bytes_atomic
 from alfredfc.dataset.kinds import SAMPLE_KINDS
 from alfredfc.errors import DatasetError
 from alfredfc.inspect import show
+from alfredfc.inspect.coverage import coverage
 from alfredfc.inspect.plot import grouped_bars, stats_charts
 from alfredfc.inspect.stats import IOU_BIN_EDGES, DatasetStats, dataset_stats
 from alfredfc.inspect.text import TextStats
+from alfredfc.recipe.classes import described_class_names
 from alfredfc.stages.assemble import ground_truth_found
 
 # The paper, Sec. V-A: "1099 image-pairs ... 3452 instructions ... a vocabulary size of 646 words, a total of 29113
@@ -43,6 +46,7 @@ SECTIONS = (
     ("composition", "Composition per split"),
     ("rejects", "Rejects"),
     ("masks", "Masks of the placed object"),
+    ("coverage", "Types the detector can name"),
     ("detection", "Detection"),
     ("regions", "Regions"),
     ("gallery", "Gallery"),
@@ -228,6 +232,32 @@ def masks_section(stats: DatasetStats, contents: Contents) -> str:
     )
 
 
+def coverage_section(contents: Contents) -> str:
+    """Which of the build's pairs the detector's classes can name (``alfredfc.inspect.coverage``)."""
+    classes = described_class_names(contents.manifest.get("detector", {}))
+    if classes is None:
+        return "<p>The class-names file the build read is no longer where the manifest says: no coverage.</p>"
+    pairs = [
+        (task_type_of(p["episode"]), p["alfred_split"], p["object_type"], p["receptacle_type"]) for p in contents.pairs
+    ]
+    found = coverage(pairs, *classes)
+    rows = [
+        [name, row.pairs, *(share_bar(part / max(row.pairs, 1)) for part in (row.target, row.destination, row.both))]
+        for name, row in [*found.task_types.items(), *found.splits.items()]
+    ]
+    unnamed = "".join(
+        f"<p>{side} types it cannot name (pairs): "
+        + e(", ".join(f"{name} {count}" for name, count in types.items()) or "none")
+        + "</p>"
+        for side, types in (("target", found.unnamed_targets), ("destination", found.unnamed_destinations))
+    )
+    return (
+        f"<p>Share of image pairs whose target type and destination type the detector's classes "
+        f"({e(found.classes)}) can name: a type without a class gets a positive only where a box of another class "
+        "happens to fit it.</p>" + table(["pairs of", "pairs", "target", "destination", "both"], rows) + unnamed
+    )
+
+
 def detection_section(contents: Contents) -> str:
     threshold = float(contents.manifest.get("recipe", {}).get("samples", {}).get("positive_iou", 0.7))
     pairs = list(contents.pairs)
@@ -364,6 +394,7 @@ def build_report(contents: Contents, per_kind: int = 1, seed: int = 0) -> str:
         "composition": composition_section(stats, contents, all_charts),
         "rejects": rejects_section(contents),
         "masks": masks_section(stats, contents),
+        "coverage": coverage_section(contents),
         "detection": detection_section(contents),
         "regions": regions_section(stats, contents, all_charts),
         "gallery": gallery_section(
@@ -465,6 +496,7 @@ def export_report(root: Path, per_kind: int = 1, seed: int = 0) -> str:
         "rejects": absent.format("rejects.jsonl") + f"<p>Shortfalls the build recorded: "
         f"<code>{e(json.dumps(manifest.get('shortfalls')))}</code></p>",
         "masks": absent.format("pairs.jsonl (mask method and confidence per image pair)"),
+        "coverage": absent.format("pairs.jsonl (the types of each image pair)"),
         "detection": absent.format("pairs.jsonl and regions/ (per type)")
         + table(
             ["frame", "ground truth found (the build's manifest)"],

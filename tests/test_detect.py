@@ -15,14 +15,9 @@ from torch.nn import functional as F
 from alfredfc.boxes import box_geometry
 from alfredfc.dataset.items import FrameRegions
 from alfredfc.detector.model import inference_backbone, load_detector
-from alfredfc.detector.weights import (
-    DetectorWeightsError,
-    coco_class_names,
-    coco_hub_path,
-    load_class_names,
-    save_class_names,
-)
+from alfredfc.detector.weights import DetectorWeightsError, coco_class_names, coco_hub_path
 from alfredfc.recipe import RecipeError, parse_section, recipe_dict
+from alfredfc.recipe.classes import load_class_names, save_class_names
 from alfredfc.recipe.detector import DetectorConfig
 
 CONFIG = DetectorConfig(

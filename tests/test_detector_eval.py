@@ -12,8 +12,8 @@ from alfredfc.cli import main
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 from alfredfc.detector.evaluate import coco_stats, found_at_iou
 from alfredfc.detector.train import class_names
-from alfredfc.detector.weights import save_class_names
 from alfredfc.errors import DetectionDataError
+from alfredfc.recipe.classes import save_class_names
 from alfredfc.synth import generate_root
 
 

@@ -19,10 +19,11 @@ from alfredfc.cli import main
 from alfredfc.detector import train as train_module
 from alfredfc.detector.model import detector_model
 from alfredfc.detector.train import TrainRequest, class_names, train_detector
-from alfredfc.detector.weights import BACKGROUND, load_class_names, save_class_names
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe import apply_overrides, load_recipe
+from alfredfc.recipe.classes import load_class_names, save_class_names
 from alfredfc.recipe.detector import DetectorTrainRecipe
+from alfredfc.recipe.published import BACKGROUND
 from alfredfc.synth import generate_root
 
 DEMO_RECIPE = RECIPES_DIR / "detector-demo.toml"

@@ -25,8 +25,9 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 from alfredfc.alfred.types import OBJECT_TYPES
 from alfredfc.cli import main
 from alfredfc.detector.model import load_detector
-from alfredfc.detector.weights import ANCHOR_LAYOUTS, coco_class_names, save_class_names
+from alfredfc.detector.weights import ANCHOR_LAYOUTS, coco_class_names
 from alfredfc.errors import DetectorWeightsError
+from alfredfc.recipe.classes import save_class_names
 from alfredfc.recipe.detector import DetectorConfig
 from alfredfc.recipe.published import CLASS_PRESETS, COCO_CLASSES, named_types
 

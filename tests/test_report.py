@@ -15,9 +15,12 @@ import pytest
 from browser import find_chromium, open_page
 from helpers import Page, build_args, decode_data_uri
 
+from alfredfc.alfred.manifest import task_type_of
 from alfredfc.cli import main
 from alfredfc.dataset.format import load_contents
+from alfredfc.inspect.coverage import coverage
 from alfredfc.inspect.stats import dataset_stats
+from alfredfc.recipe.published import COCO_CLASSES
 from alfredfc.report import PAPER_TEXT, SECTIONS
 
 # what a crowd worker (or an attacker) may type: a script, an event handler, markup, entities
@@ -51,6 +54,18 @@ def test_report_of_a_build(built_dataset, tmp_path, capsys):
     manifest = json.loads((built_dataset / "manifest.json").read_text())
     assert manifest["source"]["fingerprint"] in words and manifest["environment"]["cpu"] in words
     assert "target 20 20" in words  # detection: every target ground truth of the oracle build found
+    # coverage: the demo's random-init head has COCO's class names, which name some of the synthetic types
+    contents = load_contents(built_dataset)
+    coco = coverage(
+        [
+            (task_type_of(p["episode"]), p["alfred_split"], p["object_type"], p["receptacle_type"])
+            for p in contents.pairs
+        ],
+        COCO_CLASSES,
+        "coco",
+    )
+    row = coco.task_types["all"]
+    assert "classes (coco) can name" in words and f"all {row.pairs} {row.target / row.pairs:.1%}" in words
 
 
 def test_report_refuses_what_is_not_a_build(tmp_path, capsys):

@@ -11,8 +11,8 @@ from pathlib import Path
 
 from alfredfc.paths import DEFAULT_RECIPE
 from alfredfc.recipe.build import FILLS, GROUP_BY
+from alfredfc.recipe.classes import DETECTOR_FILE_FLAGS
 from alfredfc.recipe.flags import COUNT, INDEX, THREADS, RecipeFlag, add_recipe_arguments
-from alfredfc.recipe.published import CLASS_PRESETS
 from alfredfc.region_sources import REGION_SOURCES
 
 RECIPE_FLAGS = (
@@ -25,16 +25,7 @@ RECIPE_FLAGS = (
             "help": "region source: the detector, or every object of the replay instance masks",
         },
     ),
-    RecipeFlag(
-        "--detector-weights",
-        "detector.weights",
-        {"help": "a torchvision Faster or Mask R-CNN state dict (.pth: yours, MOCA's, E.T.'s, ALFWorld's, FILM's)"},
-    ),
-    RecipeFlag(
-        "--detector-classes",
-        "detector.classes",
-        {"help": f"class names of those weights: a preset ({', '.join(CLASS_PRESETS)}) or a file, one per line"},
-    ),
+    *DETECTOR_FILE_FLAGS,
     RecipeFlag(
         "--random-init-detector",
         "detector.random_init",

@@ -2,7 +2,8 @@
 (image pairs, alfred.pairs: two in a pick-two episode), the pairs' instructions, pairs whose two frames are present,
 and why the others cannot be used. Frames are not needed (a json-only root is fine); with --check-frames, missing or
 undecodable frames become reject reasons. The root is compared with the shipped source manifest, which says whether
-it can reproduce the dataset.
+it can reproduce the dataset. Last, the share of its pairs whose target and destination types the recipe's detector
+classes can name, and the types they cannot (``alfredfc.inspect.coverage``; ``--detector-classes`` another list).
 """
 
 from __future__ import annotations
@@ -10,9 +11,28 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 from alfredfc.alfred.types import TASK_TYPES
+
+
+def add_coverage_arguments(parser: argparse.ArgumentParser) -> None:
+    """The recipe whose detector classes the coverage is of (default: the paper's, torchvision's COCO classes)."""
+    from alfredfc.paths import DEFAULT_RECIPE
+    from alfredfc.recipe.classes import DETECTOR_FILE_FLAGS
+    from alfredfc.recipe.flags import add_recipe_arguments
+
+    add_recipe_arguments(parser, DEFAULT_RECIPE, DETECTOR_FILE_FLAGS)
+
+
+def recipe_classes(args: argparse.Namespace) -> tuple[tuple[str, ...], str]:
+    """The class names of the recipe's detector (``add_coverage_arguments``) and what they are."""
+    from alfredfc.recipe.build import BuildRecipe
+    from alfredfc.recipe.classes import DETECTOR_FILE_FLAGS, recipe_class_names
+    from alfredfc.recipe.flags import recipe_from_args
+
+    return recipe_class_names(recipe_from_args(args, BuildRecipe, DETECTOR_FILE_FLAGS).detector)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=MANIFESTS_DIR / MANIFEST_NAME,
         help="source manifest to compare with (default: the shipped json_2.1.0 one)",
     )
+    add_coverage_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
     from alfredfc.alfred.summary import scan_record, summarise
     from alfredfc.alfred.types import ALL_SPLITS, TRAIN_VALID_SPLITS
     from alfredfc.alfred.walk import find_split_dirs, walk_episodes
+    from alfredfc.inspect.coverage import coverage, format_coverage, scan_pair_types
 
+    classes = recipe_classes(args)
     task_types = tuple(t for t in args.task_types.split(",") if t)
     try:
         split_dirs = find_split_dirs(args.alfred_root)
@@ -76,7 +99,9 @@ def run(args: argparse.Namespace) -> int:
         "unlisted": list(comparison.unlisted),
     }
     report["root"] = {split: str(path) for split, path in split_dirs.items()}
-    print(json.dumps(report) if args.json else _text(report))
+    found = coverage(scan_pair_types(scans), *classes)
+    report["coverage"] = asdict(found)
+    print(json.dumps(report) if args.json else _text(report) + "\n" + format_coverage(found))
     return 0
 
 

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from alfredfc.commands.scan import add_coverage_arguments
 from alfredfc.inspect.text import TOKENISATIONS
 
 
@@ -30,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="words",
         help="how words are counted (see alfredfc/inspect/text.py); default: words",
     )
+    add_coverage_arguments(parser)  # with --alfred-root: the coverage of the recipe's detector classes
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
             print("alfredfc stats: --plot needs OUT (an ALFRED root has only text statistics)", file=sys.stderr)
             return 2
         task_types = tuple(t for t in args.task_types.split(",") if t)
-        result = stats.alfred_root_stats(args.alfred_root, args.tokenisation, task_types)
+        from alfredfc.commands.scan import recipe_classes
+
+        result = stats.alfred_root_stats(args.alfred_root, args.tokenisation, task_types, recipe_classes(args))
         text = stats.format_root_stats(result)
     else:
         from alfredfc.dataset.format import load_contents

@@ -28,10 +28,11 @@ from alfredfc.checkpoint import load_checkpoint, read_state_dict, save_atomic, s
 from alfredfc.dataset.io import blocking_file, sha256_file, write_json_atomic, write_text_atomic
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 from alfredfc.detector.model import detector_model
-from alfredfc.detector.weights import BACKGROUND, save_class_names
 from alfredfc.errors import DetectorTrainError, DetectorWeightsError
 from alfredfc.recipe import recipe_dict
+from alfredfc.recipe.classes import save_class_names
 from alfredfc.recipe.detector import DetectorConfig, DetectorTrainConfig, DetectorTrainRecipe
+from alfredfc.recipe.published import BACKGROUND
 
 WEIGHTS_FILE = "detector.pth"
 CLASSES_FILE = "detector.classes.txt"

@@ -9,17 +9,13 @@ a Mask R-CNN's mask head (dropped: regions need the boxes and fc6 only), and fro
 ``num_batches_tracked``: torchvision <= 0.8's ``FrozenBatchNorm2d``, eps 0, which every published ALFRED detector and
 torchvision's COCO v1 file were trained with). Anything else is refused, saying what was found.
 
-Class-names file format (written beside trained weights, read by ``--detector-classes``): UTF-8 text, one class
-name per line, line 0 is ``__background__`` (torchvision's class index 0), line i is the name of class index i.
-Names may repeat (COCO's ``N/A`` placeholders do); empty lines are not allowed. ``--detector-classes`` also takes a
-preset name (``alfredfc.recipe.published.CLASS_PRESETS``: moca, et, alfworld-objects, ...), which wins over a file
-of that name in the working folder (write its absolute path).
+The class names (a preset or a class-names file, its format) are ``alfredfc.recipe.classes``'.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,9 +23,10 @@ import torch
 from torchvision.models.detection import FasterRCNN_ResNet50_FPN_Weights
 
 from alfredfc.checkpoint import read_state_dict
-from alfredfc.dataset.io import sha256_file, write_text_atomic
+from alfredfc.dataset.io import sha256_file
 from alfredfc.errors import DetectorWeightsError
-from alfredfc.recipe.published import BACKGROUND, CLASS_PRESETS, PUBLISHED_FILES
+from alfredfc.recipe.classes import class_names
+from alfredfc.recipe.published import PUBLISHED_FILES
 
 CLASS_SCORE_KEY = "roi_heads.box_predictor.cls_score.weight"  # [num_classes, 1024] in every FasterRCNN state dict
 RPN_LOGITS_KEY = "rpn.head.cls_logits.weight"  # [anchors per location, 256, 1, 1]
@@ -92,32 +89,6 @@ class DetectorWeights:
     classes_preset: str | None = None  # the CLASS_PRESETS name the class names came from
 
 
-def load_class_names(path: Path) -> tuple[str, ...]:
-    """Read a class-names file (format in the module docstring)."""
-    path = Path(path)
-    if not path.is_file():
-        raise DetectorWeightsError(f"{path}: class-names file not found")
-    names = tuple(path.read_text(encoding="utf-8").splitlines())
-    if len(names) < 2 or names[0] != BACKGROUND:
-        raise DetectorWeightsError(
-            f"{path}: a class-names file needs line 0 = {BACKGROUND!r} and at least one class after it"
-        )
-    empty = [i for i, name in enumerate(names) if not name.strip()]
-    if empty:
-        raise DetectorWeightsError(f"{path}: empty class name on line {empty[0]}")
-    return names
-
-
-def save_class_names(path: Path, names: Sequence[str]) -> None:
-    """Write a class-names file; ``names[0]`` must be ``__background__``."""
-    names = tuple(names)
-    if len(names) < 2 or names[0] != BACKGROUND:
-        raise ValueError(f"class names must start with {BACKGROUND!r} and hold at least one class, got {names[:3]}")
-    if any(not name.strip() or "\n" in name for name in names):
-        raise ValueError("class names must be non-empty single lines")
-    write_text_atomic(Path(path), "\n".join(names) + "\n")
-
-
 def coco_hub_path() -> Path:
     """Where torchvision keeps its COCO v1 Faster R-CNN file once downloaded (we only ever look there)."""
     return hub_checkpoint(os.path.basename(COCO_WEIGHTS.url))
@@ -130,20 +101,6 @@ def hub_checkpoint(name: str) -> Path:
 
 def coco_class_names() -> tuple[str, ...]:
     return tuple(COCO_WEIGHTS.meta["categories"])
-
-
-def class_names(classes: Path | None, weights: Path | None) -> tuple[tuple[str, ...], str | None]:
-    """The class names of ``classes`` (a preset name or a file; None: the file beside ``weights``) and the preset's
-    name (None for a file)."""
-    if classes is not None and str(classes) in CLASS_PRESETS:
-        return CLASS_PRESETS[str(classes)].names, str(classes)
-    path = Path(classes) if classes is not None else Path(weights).with_suffix(".classes.txt")
-    if classes is None and not path.is_file():
-        raise DetectorWeightsError(
-            f"{path}: class-names file for {weights} not found; put it there or pass --detector-classes FILE or a "
-            f"preset ({', '.join(CLASS_PRESETS)})"
-        )
-    return load_class_names(path), None
 
 
 def resolve_weights(weights: Path | None, classes: Path | None, random_init: bool) -> DetectorWeights:

@@ -16,7 +16,9 @@ from alfredfc.alfred.manifest import task_type_of
 from alfredfc.alfred.types import TASK_TYPES, TRAIN_VALID_SPLITS
 from alfredfc.dataset.format import FRAMES, SPLITS, Contents, load_contents, load_region_array
 from alfredfc.dataset.kinds import NEGATIVE_KINDS, POSITIVE_KIND, SAMPLE_KINDS
+from alfredfc.inspect.coverage import Coverage, coverage, format_coverage, scan_pair_types
 from alfredfc.inspect.text import TextStats, text_stats
+from alfredfc.recipe.published import COCO_CLASSES
 from alfredfc.stages.mask_summary import confidence_summary, format_confidence_summary
 
 IOU_BIN_EDGES = tuple(round(0.1 * k, 1) for k in range(11))
@@ -100,25 +102,33 @@ def dataset_stats(contents: Contents, tokenisation: str = "words") -> DatasetSta
 
 @dataclass(frozen=True)
 class RootStats:
-    """What an ALFRED root would contribute: the text table of all its pairs and per task type."""
+    """What an ALFRED root would contribute: the text table of all its pairs and per task type, and which of its
+    pairs the detector's classes can name."""
 
     text: TextStats
     task_types: dict[str, TextStats]
+    coverage: Coverage
 
 
-def alfred_root_stats(root: Path, tokenisation: str = "words", task_types: tuple[str, ...] = TASK_TYPES) -> RootStats:
+def alfred_root_stats(
+    root: Path,
+    tokenisation: str = "words",
+    task_types: tuple[str, ...] = TASK_TYPES,
+    classes: tuple[tuple[str, ...], str] = (COCO_CLASSES, "coco"),
+) -> RootStats:
     """The text table for the goal instructions (task_desc) of every pair (placement) the root yields: a pick-two
-    episode's instructions count once per pair, as they enter the dataset."""
+    episode's instructions count once per pair, as they enter the dataset; the coverage of those pairs by the
+    detector's ``classes`` (names, what they are)."""
     from alfredfc.alfred.walk import walk_episodes
 
-    scans = walk_episodes(Path(root), TRAIN_VALID_SPLITS, tuple(task_types), False)
+    scans = [scan for scan in walk_episodes(Path(root), TRAIN_VALID_SPLITS, tuple(task_types), False) if scan.pair]
     by_type: dict[str, list[list[str]]] = {}
     for scan in scans:
-        if scan.pair is not None:
-            by_type.setdefault(scan.episode.task_type, []).append([a.task_desc for a in scan.episode.annotations])
+        by_type.setdefault(scan.episode.task_type, []).append([a.task_desc for a in scan.episode.annotations])
     return RootStats(
         text_stats((texts for t in by_type for texts in by_type[t]), tokenisation),
         {t: text_stats(by_type[t], tokenisation) for t in task_types if t in by_type},
+        coverage(scan_pair_types(scans), *classes),
     )
 
 
@@ -127,7 +137,9 @@ def stats_to_json(stats: DatasetStats | RootStats) -> dict:
 
 
 def format_root_stats(stats: RootStats) -> str:
-    return format_text_stats(stats.text) + "\n" + format_task_types(stats.task_types)
+    return "\n".join(
+        [format_text_stats(stats.text), format_task_types(stats.task_types), format_coverage(stats.coverage)]
+    )
 
 
 def format_task_types(task_types: dict[str, TextStats]) -> str:
