@@ -5,6 +5,7 @@ measured on the real JSON: the figures of docs/detector.md's table."""
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
 from alfredfc.inspect.coverage import CoverageRow, coverage, scan_pair_types
 from alfredfc.recipe.classes import described_class_names, save_class_names
-from alfredfc.recipe.published import CLASS_PRESETS, COCO_CLASSES
+from alfredfc.recipe.published import CLASS_PRESETS, COCO_CLASSES, named_types
 
 VENDORED = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"  # real files, on every machine
 SIX = ",".join(PLACEMENT_TASK_TYPES)
@@ -95,6 +96,9 @@ REAL_ALFRED_FC = {
     "alfworld-receptacles": (0, 1005, 0),
     "film-receptacles": (0, 1005, 0),
 }
+# both types named in ALFRED-fc+'s test pool (valid_seen + valid_unseen of the six types: 471 pairs)
+REAL_TEST_POOL_PLUS = {"coco": 44, "moca": 471, "et": 471, "alfworld-objects": 64}
+REAL_TEST_POOL_PLUS |= {"alfworld-receptacles": 0, "film-receptacles": 0}
 
 
 @pytest.mark.slow
@@ -103,8 +107,33 @@ def test_the_documented_coverage_of_the_real_json():
     from alfredfc.alfred.walk import walk_episodes
 
     root = SHARED / "alfred" / "json_2.1.0"
-    pairs = scan_pair_types(walk_episodes(root, task_types=tuple(PLACEMENT_TASK_TYPES), check_frames=False))
+    scans = [s for s in walk_episodes(root, task_types=tuple(PLACEMENT_TASK_TYPES), check_frames=False) if s.pair]
+    pairs = scan_pair_types(scans)
     for classes, (target, destination, both) in REAL_ALFRED_FC.items():
         names = COCO_CLASSES if classes == "coco" else CLASS_PRESETS[classes].names
-        row = coverage(pairs, names, classes).task_types["pick_and_place_simple"]
+        found = coverage(pairs, names, classes)
+        row = found.task_types["pick_and_place_simple"]
         assert (row.pairs, row.target, row.destination, row.both) == (1088, target, destination, both), classes
+        valid = coverage([p for p in pairs if p[1] != "train"], names, classes).task_types["all"]
+        assert valid.pairs == 471 and valid.both == REAL_TEST_POOL_PLUS[classes], classes
+    # DATASHEET.md "Which detector the paper's counts need": the instructions of the pairs COCO's classes name
+    named = named_types(COCO_CLASSES)
+    simple = [s for s in scans if s.episode.task_type == "pick_and_place_simple"]
+    instructions = Counter()
+    for scan in simple:
+        group = "train" if scan.alfred_split == "train" else "test"
+        both = scan.pair.object_type in named and scan.pair.receptacle_type in named
+        for kind in (
+            "all",
+            *(["both"] if both else []),
+            *(["destination"] if scan.pair.receptacle_type in named else []),
+        ):
+            instructions[group, kind] += len(scan.episode.annotations)
+    assert instructions == {
+        ("train", "all"): 3178,
+        ("train", "both"): 402,
+        ("train", "destination"): 1189,
+        ("test", "all"): 242,
+        ("test", "both"): 27,
+        ("test", "destination"): 71,
+    }
