@@ -316,3 +316,15 @@ def decode_data_uri(src: str) -> np.ndarray | None:
     header, _, data = src.partition(",")
     assert header in ("data:image/png;base64", "data:image/jpeg;base64"), src[:40]
     return cv2.imdecode(np.frombuffer(base64.b64decode(data), np.uint8), cv2.IMREAD_COLOR)
+
+
+# Two float32 runs of one detector differ by the order of their sums: oneDNN picks its kernels by CPU kind and batch
+# size. Each run lies within 1.6e-6 of the feature scale (a frame's largest fc6 value), 1.1e-3 px of a box and 7e-6
+# of a score from the float64 result (bench/bench_float_noise.py; docs/results.md, "Float noise of the detect
+# stage"); batched against one frame at a time, test_detect's frames differ by up to 1.2e-5 of the scale (the boxes'
+# own noise moves the pooled features), and an element near zero can be 0.4% off in relative terms: so features are
+# compared against their scale, never element by element. The tolerances are 7-20x those figures; a wrong box,
+# pooling level or resize moves them by the scale itself. Classes are compared exactly.
+FEATURE_NOISE = 1e-4  # of the frame's feature scale
+BOX_NOISE_PX = 2e-2
+SCORE_NOISE = 5e-5

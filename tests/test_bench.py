@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import SHARED, needs_shared, write_tiny_dataset
+from helpers import BOX_NOISE_PX, FEATURE_NOISE, SCORE_NOISE, SHARED, needs_shared, write_tiny_dataset
 
 from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
@@ -49,6 +49,20 @@ def test_bench_detect_checks_the_stage_against_the_naive_loop():
     )
     summary = run_bench("bench_detect.py", *tiny)[-1]
     assert "outputs agree to float rounding: yes" in summary and "amp " in summary and "x naive" in summary
+
+
+@pytest.mark.slow
+def test_bench_float_noise_stays_within_half_the_suites_tolerances():
+    """Two float32 runs differ by at most twice the float64 distance, or by what batching gives: half the suite's
+    tolerances (tests/helpers.py) on this CPU, or they are too tight for it."""
+    summary = run_bench("bench_float_noise.py", "--frames", "2", "--min-size", "128")[-1]
+    # fc6, boxes, scores against float64, then batched against one by one (the summary's e-notation figures)
+    figures = [float(x) for x in re.findall(r"\d\.\d\de[-+]\d\d", summary)]
+    assert len(figures) == 6, summary
+    two_runs = [max(2 * f64, batched) for f64, batched in zip(figures[:3], figures[3:])]
+    assert all(
+        2 * noise <= tolerance for noise, tolerance in zip(two_runs, (FEATURE_NOISE, BOX_NOISE_PX, SCORE_NOISE))
+    ), summary
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from helpers import BOX_NOISE_PX, FEATURE_NOISE, SCORE_NOISE
 from torch.nn import functional as F
 
 from alfredfc.boxes import box_geometry
@@ -63,11 +64,16 @@ def regions(detector, frames):
     return detector.detect(frames)
 
 
+def assert_features_close(actual: np.ndarray, expected: np.ndarray):
+    assert actual.shape == expected.shape
+    np.testing.assert_allclose(actual, expected, rtol=0, atol=FEATURE_NOISE * float(np.abs(expected).max()))
+
+
 def assert_same_regions(a: FrameRegions, b: FrameRegions, box_scale: float = 1.0):
-    np.testing.assert_allclose(a.boxes * box_scale, b.boxes, rtol=1e-4, atol=1e-3)
-    np.testing.assert_allclose(a.scores, b.scores, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(a.boxes * box_scale, b.boxes, rtol=0, atol=BOX_NOISE_PX * box_scale)
+    np.testing.assert_allclose(a.scores, b.scores, rtol=0, atol=SCORE_NOISE)
     np.testing.assert_array_equal(a.classes, b.classes)
-    np.testing.assert_allclose(a.features, b.features, rtol=1e-3, atol=1e-4)
+    assert_features_close(a.features, b.features)
 
 
 def test_box_geometry_is_the_papers_formula():
@@ -105,7 +111,7 @@ def test_features_equal_independent_pooling_of_the_returned_boxes(detector, fram
         boxes = torch.from_numpy(regions[0].boxes) * scale
         pooled = model.roi_heads.box_roi_pool(features, [boxes], image_list.image_sizes)
         expected = F.relu(model.roi_heads.box_head.fc6(pooled.flatten(1))).numpy()
-    np.testing.assert_allclose(regions[0].features, expected, rtol=1e-3, atol=1e-4)
+    assert_features_close(regions[0].features, expected)
 
 
 @pytest.mark.slow
@@ -137,6 +143,8 @@ def test_batched_equals_one_by_one_and_seeding_is_deterministic(detector, frames
     for name, tensor in detector.model.state_dict().items():
         assert torch.equal(tensor, single.model.state_dict()[name]), name
     for batched, alone in zip(regions, single.detect(frames)):
+        # the premise of an exact class comparison: no two kept scores within the noise (no order left to chance)
+        assert np.diff(np.sort(batched.scores)).min() > 2 * SCORE_NOISE, "the fixture's scores tie within the noise"
         assert_same_regions(batched, alone)
 
 
@@ -152,7 +160,7 @@ def test_boxes_map_back_through_the_resize(detector, frames, regions):
     np.testing.assert_array_equal(large.boxes, known * 2)
     np.testing.assert_array_equal(small.scores, [1.0, 1.0])
     np.testing.assert_array_equal(small.classes, [3, 5])
-    np.testing.assert_allclose(small.features, large.features, rtol=1e-3, atol=1e-4)
+    assert_features_close(small.features, large.features)
     np.testing.assert_allclose(small.geometry, large.geometry, rtol=1e-6)
 
 
@@ -160,7 +168,7 @@ def test_boxes_map_back_through_the_resize(detector, frames, regions):
 def test_oracle_features_match_detect_at_the_same_boxes(detector, frames, regions):
     oracle = detector.regions_for_boxes(frames, [r.boxes for r in regions], [r.classes for r in regions])
     for detected, given in zip(regions, oracle):
-        np.testing.assert_allclose(detected.features, given.features, rtol=1e-3, atol=1e-4)
+        assert_features_close(detected.features, given.features)
 
 
 @pytest.mark.slow
