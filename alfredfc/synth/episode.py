@@ -16,7 +16,7 @@ import numpy as np
 from alfredfc.synth import language
 from alfredfc.synth.catalog import RECEPTACLE_BY_TYPE
 from alfredfc.synth.layout import CANVAS_W, FRAME, VIEW_X, EpisodePlan, Placed, plan_episode
-from alfredfc.synth.render import paint_room, paint_things
+from alfredfc.synth.render import paint_room, paint_things, view_frame
 
 MIN_VISIBLE_FRACTION = 0.25  # of its unheld-view pixels an acted-on object keeps visible; less redraws the episode
 
@@ -52,24 +52,24 @@ def low_actions(rng: np.random.Generator, plan: EpisodePlan) -> list[LowAction]:
     target, dest = plan.target, plan.put.main
     openable = RECEPTACLE_BY_TYPE[dest.type_name].openable
     before_put = "put_open" if openable else "put_closed"
-    actions = _navigation(rng, 0, ["pick_before"], held=False)
+    actions = navigation_actions(rng, 0, ["pick_before"], held=False)
     actions.append(
         LowAction(
             {"action": "PickupObject", "objectId": target.object_id},
             "PickupObject",
             1,
-            _block("pick_before", False, 5) + _block("pick_after", True, 10),
+            still_shots("pick_before", False, 5) + still_shots("pick_after", True, 10),
             target,
         )
     )
-    actions += _navigation(rng, 2, ["pick_after", "put_closed"], held=True)
+    actions += navigation_actions(rng, 2, ["pick_after", "put_closed"], held=True)
     if openable:
         actions.append(
             LowAction(
                 {"action": "OpenObject", "objectId": dest.object_id},
                 "OpenObject",
                 3,
-                _block("put_closed", True, 2) + _block("put_open", True, 2),
+                still_shots("put_closed", True, 2) + still_shots("put_open", True, 2),
                 dest,
             )
         )
@@ -81,7 +81,9 @@ def low_actions(rng: np.random.Generator, plan: EpisodePlan) -> list[LowAction]:
         "receptacleObjectId": dest.object_id,
     }
     actions.append(
-        LowAction(put_api, "PutObject", 3, _block(before_put, True, 5) + _block("put_placed", False, 10), dest)
+        LowAction(
+            put_api, "PutObject", 3, still_shots(before_put, True, 5) + still_shots("put_placed", False, 10), dest
+        )
     )
     if openable:
         actions.append(
@@ -89,18 +91,18 @@ def low_actions(rng: np.random.Generator, plan: EpisodePlan) -> list[LowAction]:
                 {"action": "CloseObject", "objectId": dest.object_id},
                 "CloseObject",
                 3,
-                _block("put_placed", False, 2) + _block("put_closed", False, 2),
+                still_shots("put_placed", False, 2) + still_shots("put_closed", False, 2),
                 dest,
             )
         )
     return actions
 
 
-def _block(state: str, held: bool, count: int) -> tuple[Shot, ...]:
+def still_shots(state: str, held: bool, count: int) -> tuple[Shot, ...]:
     return (Shot(state, VIEW_X, held),) * count
 
 
-def _navigation(rng, high_idx: int, states: list[str], held: bool) -> list[LowAction]:
+def navigation_actions(rng, high_idx: int, states: list[str], held: bool) -> list[LowAction]:
     """2-5 navigation actions; the last one arrives at the interaction view of the last state's location."""
     count = int(rng.integers(2, 6))
     actions = []
@@ -127,16 +129,13 @@ class FrameRenderer:
         self._canvas = lru_cache(maxsize=None)(self._render_canvas)
 
     def shot(self, shot: Shot) -> tuple[np.ndarray, np.ndarray]:
-        image, labels = self._canvas(shot.state)
-        image = image[:, shot.crop_x : shot.crop_x + FRAME].copy()
-        labels = labels[:, shot.crop_x : shot.crop_x + FRAME].copy()
+        held = []
         if shot.held:
             look = self.plan.look
             gain = look.held_gain_pick if shot.state.startswith("pick") else look.held_gain_put
             thing = self.plan.target.thing
-            rgb = tuple(int(min(c * gain, 255)) for c in thing.rgb)
-            paint_things(image, labels, [replace(thing, box=self.plan.held_box, rgb=rgb)])
-        return np.clip(image, 0, 255).astype(np.uint8), labels
+            held = [replace(thing, box=self.plan.held_box, rgb=tuple(int(min(c * gain, 255)) for c in thing.rgb))]
+        return view_frame(self._canvas(shot.state), shot.crop_x, FRAME, held)
 
     def _render_canvas(self, state: str) -> tuple[np.ndarray, np.ndarray]:
         plan = self.plan
@@ -229,8 +228,23 @@ def traj_data(
     rng: np.random.Generator, plan: EpisodePlan, actions: list[LowAction], masks: dict[int, np.ndarray], task_id: str
 ) -> dict:
     """The traj_data.json content, with the key structure and value types of ALFRED's files."""
-    target, source, dest = plan.target, plan.pick.main, plan.put.main
-    base_type = target.type_name.removesuffix("Sliced")
+    base_type = plan.target.type_name.removesuffix("Sliced")
+    images, low = images_and_low_actions(actions, masks)
+    high = _high_pddl(plan, base_type)
+    scene = traj_scene(rng, plan, plan.pick.objects + plan.put.objects + (plan.target,))
+    return {
+        "images": images,
+        "pddl_params": pddl_params(plan, ""),
+        "plan": {"high_pddl": high, "low_actions": low},
+        "scene": scene,
+        "task_id": task_id,
+        "task_type": "pick_and_place_simple",
+        "turk_annotations": {"anns": language.annotations(rng, plan)},
+    }
+
+
+def images_and_low_actions(actions: Iterable[LowAction], masks: dict[int, np.ndarray]) -> tuple[list, list]:
+    """traj_data's "images" (one per owned frame) and "low_actions" (with the interaction mask's args)."""
     images, low = [], []
     for index, action in enumerate(actions):
         images += [
@@ -245,28 +259,44 @@ def traj_data(
                 "high_idx": action.high_idx,
             }
         )
-    target_coords = [base_type, _coordinates(target)]
+    return images, low
+
+
+def pddl_params(plan: EpisodePlan, mrecep_type: str) -> dict:
+    return {
+        "mrecep_target": mrecep_type,
+        "object_sliced": plan.sliced,
+        "object_target": plan.target.type_name.removesuffix("Sliced"),
+        "parent_target": plan.put.main.type_name,
+        "toggle_target": "",
+    }
+
+
+def _high_pddl(plan: EpisodePlan, base_type: str) -> list[dict]:
+    """pick_and_place_simple's five high steps: go, pick up, go, put, end."""
+    target, source, dest = plan.target, plan.pick.main, plan.put.main
+    target_coords = [base_type, alfred_coordinates(target)]
     high = [
-        _goto(0, source, plan.pick.grid),
+        goto_step(0, source, plan.pick.grid),
         {
             "discrete_action": {"action": "PickupObject", "args": [base_type.lower()]},
             "high_idx": 1,
             "planner_action": {
                 "action": "PickupObject",
                 "coordinateObjectId": target_coords,
-                "coordinateReceptacleObjectId": [source.type_name, _coordinates(source)],
+                "coordinateReceptacleObjectId": [source.type_name, alfred_coordinates(source)],
                 "forceVisible": True,
                 "objectId": target.object_id,
             },
         },
-        _goto(2, dest, plan.put.grid),
+        goto_step(2, dest, plan.put.grid),
         {
             "discrete_action": {"action": "PutObject", "args": [base_type.lower(), dest.type_name.lower()]},
             "high_idx": 3,
             "planner_action": {
                 "action": "PutObject",
                 "coordinateObjectId": target_coords,
-                "coordinateReceptacleObjectId": [dest.type_name, _coordinates(dest)],
+                "coordinateReceptacleObjectId": [dest.type_name, alfred_coordinates(dest)],
                 "forceVisible": True,
                 "objectId": target.object_id,
                 "receptacleObjectId": dest.object_id,
@@ -278,22 +308,7 @@ def traj_data(
             "planner_action": {"action": "End", "value": 1},
         },
     ]
-    scene = traj_scene(rng, plan, plan.pick.objects + plan.put.objects + (target,))
-    return {
-        "images": images,
-        "pddl_params": {
-            "mrecep_target": "",
-            "object_sliced": plan.sliced,
-            "object_target": base_type,
-            "parent_target": dest.type_name,
-            "toggle_target": "",
-        },
-        "plan": {"high_pddl": high, "low_actions": low},
-        "scene": scene,
-        "task_id": task_id,
-        "task_type": "pick_and_place_simple",
-        "turk_annotations": {"anns": language.annotations(rng, plan)},
-    }
+    return high
 
 
 def traj_scene(rng: np.random.Generator, plan: EpisodePlan, movable: Iterable[Placed]) -> dict:
@@ -320,7 +335,7 @@ def traj_scene(rng: np.random.Generator, plan: EpisodePlan, movable: Iterable[Pl
     }
 
 
-def _goto(high_idx: int, to: Placed, grid: tuple[int, int, int, int]) -> dict:
+def goto_step(high_idx: int, to: Placed, grid: tuple[int, int, int, int]) -> dict:
     return {
         "discrete_action": {"action": "GotoLocation", "args": [to.type_name.lower()]},
         "high_idx": high_idx,
@@ -328,7 +343,7 @@ def _goto(high_idx: int, to: Placed, grid: tuple[int, int, int, int]) -> dict:
     }
 
 
-def _coordinates(placed: Placed) -> list[float]:
+def alfred_coordinates(placed: Placed) -> list[float]:
     """ALFRED's coordinate form of a position: [4x, 4x, 4z, 4z, 4y, 4y]."""
     x, y, z = (float(v * 4.0) for v in placed.world)
     return [x, x, z, z, y, y]

@@ -99,19 +99,19 @@ def plan_episode(rng: np.random.Generator, scene_num: int) -> EpisodePlan:
     dest_kind = destinations[rng.integers(len(destinations))]
     sliced = target_kind.type_name in catalog.SLICEABLE and rng.random() < SLICED_FRACTION
     room = Room(_muted(rng), _muted(rng), int(rng.integers(90, 130)), int(rng.integers(2**31)))
-    ids = _Labels()
+    ids = LabelIds()
 
-    pick = _location(rng, ids, source_kind, receptacles, objects)
-    target = _fetched_object(rng, ids, target_kind, sliced, pick)
+    pick = draw_location(rng, ids, source_kind, receptacles, objects)
+    target = fetched_object(rng, ids, target_kind, sliced, pick)
     if target is None:  # no room on the source furniture: drop its distractors and retry there
         pick = replace(pick, objects=tuple(o for o in pick.objects if o.on != pick.main.object_id))
-        target = _fetched_object(rng, ids, target_kind, sliced, pick)
-    put = _location(rng, ids, dest_kind, receptacles, objects)
-    placed = _placed_object(rng, target, put, dest_kind)
+        target = fetched_object(rng, ids, target_kind, sliced, pick)
+    put = draw_location(rng, ids, dest_kind, receptacles, objects)
+    placed = placed_object(rng, target, put, dest_kind)
     if placed is None:
         put = replace(put, objects=tuple(o for o in put.objects if o.on != put.main.object_id))
-        placed = _placed_object(rng, target, put, dest_kind)
-    held_box = _held_box(rng, target.thing.box)
+        placed = placed_object(rng, target, put, dest_kind)
+    held_box = draw_held_box(rng, target.thing.box)
     facts = _facts(target, pick, put)
     start = (
         round(float(rng.uniform(-3, 3)) * 4) / 4,
@@ -162,7 +162,7 @@ def _large_held_box(rng: np.random.Generator, box: tuple[int, int, int, int]) ->
     return cx - width // 2, bottom - height, cx - width // 2 + width, bottom
 
 
-class _Labels:
+class LabelIds:
     """Hands out label ids (2, 3, ...) for one episode."""
 
     def __init__(self):
@@ -195,7 +195,9 @@ def _tint(rng: np.random.Generator, colour: str) -> tuple[int, int, int]:
     return tuple(int(v) for v in np.clip(rgb + rng.uniform(-8, 8, 3), 0, 255))
 
 
-def _furniture(rng, ids: _Labels, kind: ReceptacleKind, centre_x: int, floor_y: int, avoid_colours: set[str]) -> Placed:
+def _furniture(
+    rng, ids: LabelIds, kind: ReceptacleKind, centre_x: int, floor_y: int, avoid_colours: set[str]
+) -> Placed:
     scale = rng.uniform(1.0, 1.35)
     w, h = min(int(kind.size[0] * scale), 250), min(int(kind.size[1] * scale), 250)
     bottom = floor_y if kind.style not in ("hanger", "microwave") else int(rng.integers(150, 190))
@@ -207,7 +209,7 @@ def _furniture(rng, ids: _Labels, kind: ReceptacleKind, centre_x: int, floor_y: 
     return Placed(thing, object_id, kind.type_name, colour, world)
 
 
-def _location(rng, ids: _Labels, main_kind: ReceptacleKind, receptacles, objects) -> Location:
+def draw_location(rng, ids: LabelIds, main_kind: ReceptacleKind, receptacles, objects) -> Location:
     """A main piece in the middle of the view, 0-2 side pieces (maybe one of the main's type), objects on them."""
     floor_y = int(rng.integers(268, 296))
     main_x = VIEW_X + FRAME // 2 + int(rng.integers(-40, 41))
@@ -257,7 +259,7 @@ def _location(rng, ids: _Labels, main_kind: ReceptacleKind, receptacles, objects
 
 def _resting(
     rng,
-    ids: _Labels,
+    ids: LabelIds,
     kind: ObjectKind,
     on: Placed,
     others: list[Placed],
@@ -300,22 +302,18 @@ def _gaps(lo: int, hi: int, taken: list[tuple[int, int]]) -> list[tuple[int, int
     return gaps
 
 
-def _fetched_object(rng, ids: _Labels, kind: ObjectKind, sliced: bool, pick: Location) -> Placed | None:
+def _in_view(piece: Placed) -> Placed:
+    """The piece cut to the interaction view (4 px inside its edges): where an object is taken from or put."""
+    x1, y1, x2, y2 = piece.thing.box
+    box = (max(x1, VIEW_X + 4), y1, min(x2, VIEW_X + FRAME - 4), y2)
+    return replace(piece, thing=replace(piece.thing, box=box))
+
+
+def fetched_object(rng, ids: LabelIds, kind: ObjectKind, sliced: bool, pick: Location) -> Placed | None:
     """The target on the main source piece, inside the interaction view, coloured unlike its same-type twins."""
     main = pick.main
     same_type = {o.colour for o in pick.objects if o.type_name == kind.type_name}
-    view_main = replace(
-        main,
-        thing=replace(
-            main.thing,
-            box=(
-                max(main.thing.box[0], VIEW_X + 4),
-                main.thing.box[1],
-                min(main.thing.box[2], VIEW_X + FRAME - 4),
-                main.thing.box[3],
-            ),
-        ),
-    )
+    view_main = _in_view(main)
     suffix = f"|{kind.type_name}Sliced_1" if sliced else ""
     type_name = f"{kind.type_name}Sliced" if sliced else kind.type_name
     target = _resting(
@@ -334,22 +332,11 @@ def _fetched_object(rng, ids: _Labels, kind: ObjectKind, sliced: bool, pick: Loc
     return replace(target, on=main.object_id)
 
 
-def _placed_object(rng, target: Placed, put: Location, kind: ReceptacleKind) -> Placed | None:
+def placed_object(rng, target: Placed, put: Location, kind: ReceptacleKind) -> Placed | None:
     """The target resting on (or in) the destination after the put: same identity, same look, new place."""
     main = put.main
     is_open = kind.openable
-    view_main = replace(
-        main,
-        thing=replace(
-            main.thing,
-            box=(
-                max(main.thing.box[0], VIEW_X + 4),
-                main.thing.box[1],
-                min(main.thing.box[2], VIEW_X + FRAME - 4),
-                main.thing.box[3],
-            ),
-        ),
-    )
+    view_main = _in_view(main)
     w, h = target.thing.box[2] - target.thing.box[0], target.thing.box[3] - target.thing.box[1]
     row, lo, hi = support(main.thing.form, view_main.thing.box, is_open)
     taken = sorted((o.thing.box[0], o.thing.box[2]) for o in put.objects if o.on == main.object_id)
@@ -367,7 +354,7 @@ def _placed_object(rng, target: Placed, put: Location, kind: ReceptacleKind) -> 
     return replace(target, thing=replace(target.thing, box=box), on=main.object_id)
 
 
-def _held_box(rng, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+def draw_held_box(rng, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
     """Held objects float large in the lower middle of the view, as in ALFRED's frames after a pickup."""
     w, h = box[2] - box[0], box[3] - box[1]
     scale = max(rng.uniform(80, 110) / max(w, h), 1.3)  # nearer the camera than anything in the room

@@ -114,43 +114,9 @@ def furniture_parts(style: str, box: tuple[int, int, int, int], is_open: bool) -
             ("rect", x1, y1, x2, y1 + slab, 1.1),
         ]
     if style in ("counter", "stove"):
-        parts = [
-            ("rect", x1 + 3, y1 + slab, x2 - 3, y2, 0.85),
-            ("rect", x1, y1, x2, y1 + slab, 1.15),
-            ("rect", cx - 1, y1 + slab + 4, cx + 1, y2 - 4, 0.6),
-        ]
-        if style == "stove":
-            parts += [
-                ("ellipse", x1 + w // 4, y1 + slab + 14, w // 9, 6, 0.25),
-                ("ellipse", x2 - w // 4, y1 + slab + 14, w // 9, 6, 0.25),
-            ]
-        return parts
+        return _counter_parts(style, box, slab)
     if style in ("cabinet", "drawer", "fridge", "microwave"):
-        parts = [("rect", x1, y1, x2, y2, 0.9)]
-        inner = interior(style, box)
-        if is_open:
-            door_w = max(w // 4, 10)
-            parts += [("rect", *inner, 0.35), ("rect", x1 - door_w, y1 + 2, x1, y2 - 2, 1.05)]
-        elif style == "drawer":
-            parts += [("rect", x1 + 4, y1 + k * h // 3 + 3, x2 - 4, y1 + (k + 1) * h // 3 - 3, 1.05) for k in range(3)]
-            parts += [
-                ("rect", cx - 8, y1 + k * h // 3 + h // 6 - 2, cx + 8, y1 + k * h // 3 + h // 6 + 2, 0.5)
-                for k in range(3)
-            ]
-        elif style == "fridge":
-            parts += [
-                ("rect", x1 + 3, y1 + 3, x2 - 3, y1 + h // 3 - 2, 1.05),
-                ("rect", x1 + 3, y1 + h // 3 + 2, x2 - 3, y2 - 3, 1.05),
-                ("rect", x2 - 14, y1 + h // 3 + 12, x2 - 9, y1 + h // 3 + 60, 0.5),
-            ]
-        elif style == "microwave":
-            parts += [("rect", *inner, 0.3), ("rect", x2 - w // 5 + 4, y1 + 8, x2 - 6, y2 - 8, 1.1)]
-        else:
-            parts += [
-                ("rect", *inner, 1.05),
-                ("rect", inner[2] - 10, (y1 + y2) // 2 - 6, inner[2] - 6, (y1 + y2) // 2 + 6, 0.5),
-            ]
-        return parts
+        return _case_parts(style, box, is_open)
     if style == "seat":
         back = h * 11 // 20
         arm = max(w // 10, 8)
@@ -184,6 +150,53 @@ def furniture_parts(style: str, box: tuple[int, int, int, int], is_open: bool) -
             ("rect", x1, y1 + k * (h - 6) // 2, x2, y1 + k * (h - 6) // 2 + 6, 1.1) for k in range(3)
         ]
     raise ValueError(f"unknown furniture style {style!r}")
+
+
+def _counter_parts(style: str, box: tuple[int, int, int, int], slab: int) -> list[Part]:
+    """A counter (a stove with two hobs): a top slab over a front with one seam."""
+    x1, y1, x2, y2 = box
+    w, cx = x2 - x1, (x1 + x2) // 2
+    parts = [
+        ("rect", x1 + 3, y1 + slab, x2 - 3, y2, 0.85),
+        ("rect", x1, y1, x2, y1 + slab, 1.15),
+        ("rect", cx - 1, y1 + slab + 4, cx + 1, y2 - 4, 0.6),
+    ]
+    if style == "stove":
+        parts += [
+            ("ellipse", x1 + w // 4, y1 + slab + 14, w // 9, 6, 0.25),
+            ("ellipse", x2 - w // 4, y1 + slab + 14, w // 9, 6, 0.25),
+        ]
+    return parts
+
+
+def _case_parts(style: str, box: tuple[int, int, int, int], is_open: bool) -> list[Part]:
+    """A closed box with doors (cabinet, fridge, microwave) or drawers; open, its interior and the swung door."""
+    x1, y1, x2, y2 = box
+    w, h, cx = x2 - x1, y2 - y1, (x1 + x2) // 2
+    parts = [("rect", x1, y1, x2, y2, 0.9)]
+    inner = interior(style, box)
+    if is_open:
+        door_w = max(w // 4, 10)
+        parts += [("rect", *inner, 0.35), ("rect", x1 - door_w, y1 + 2, x1, y2 - 2, 1.05)]
+    elif style == "drawer":
+        parts += [("rect", x1 + 4, y1 + k * h // 3 + 3, x2 - 4, y1 + (k + 1) * h // 3 - 3, 1.05) for k in range(3)]
+        parts += [
+            ("rect", cx - 8, y1 + k * h // 3 + h // 6 - 2, cx + 8, y1 + k * h // 3 + h // 6 + 2, 0.5) for k in range(3)
+        ]
+    elif style == "fridge":
+        parts += [
+            ("rect", x1 + 3, y1 + 3, x2 - 3, y1 + h // 3 - 2, 1.05),
+            ("rect", x1 + 3, y1 + h // 3 + 2, x2 - 3, y2 - 3, 1.05),
+            ("rect", x2 - 14, y1 + h // 3 + 12, x2 - 9, y1 + h // 3 + 60, 0.5),
+        ]
+    elif style == "microwave":
+        parts += [("rect", *inner, 0.3), ("rect", x2 - w // 5 + 4, y1 + 8, x2 - 6, y2 - 8, 1.1)]
+    else:
+        parts += [
+            ("rect", *inner, 1.05),
+            ("rect", inner[2] - 10, (y1 + y2) // 2 - 6, inner[2] - 6, (y1 + y2) // 2 + 6, 0.5),
+        ]
+    return parts
 
 
 def interior(style: str, box: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
@@ -267,6 +280,15 @@ def paint_things(image: np.ndarray, labels: np.ndarray, things: list[Thing]) -> 
         else:
             parts = furniture_parts(thing.form, thing.box, thing.is_open)
         paint_thing(image, labels, thing, parts)
+
+
+def view_frame(
+    canvas: tuple[np.ndarray, np.ndarray], crop_x: int, width: int, held: list[Thing]
+) -> tuple[np.ndarray, np.ndarray]:
+    """One frame of a canvas: the view from ``crop_x``, what the agent holds painted over it; RGB uint8, labels."""
+    image, labels = (layer[:, crop_x : crop_x + width].copy() for layer in canvas)
+    paint_things(image, labels, held)
+    return np.clip(image, 0, 255).astype(np.uint8), labels
 
 
 def _fill(mask: np.ndarray, part: Part, dx: int, dy: int) -> None:

@@ -19,28 +19,29 @@ from alfredfc.synth import catalog, language
 from alfredfc.synth.episode import (
     LowAction,
     Shot,
-    _block,
-    _coordinates,
-    _goto,
-    _navigation,
-    interaction_args,
+    alfred_coordinates,
+    goto_step,
+    images_and_low_actions,
     interaction_masks,
+    navigation_actions,
+    pddl_params,
+    still_shots,
     traj_scene,
 )
 from alfredfc.synth.layout import (
     CANVAS_W,
     FRAME,
     EpisodePlan,
+    LabelIds,
     Location,
     Placed,
-    _fetched_object,
-    _held_box,
-    _Labels,
-    _location,
-    _placed_object,
+    draw_held_box,
+    draw_location,
+    fetched_object,
+    placed_object,
     plan_episode,
 )
-from alfredfc.synth.render import Thing, paint_room, paint_things
+from alfredfc.synth.render import Thing, paint_room, paint_things, view_frame
 
 PICK_TWO = "pick_two_obj_and_place"
 MOVABLE = "pick_and_place_with_movable_recep"
@@ -79,12 +80,8 @@ class TaskRenderer:
         self._canvas = lru_cache(maxsize=None)(self._render_canvas)
 
     def shot(self, shot: Shot) -> tuple[np.ndarray, np.ndarray]:
-        image, labels = self._canvas(shot.state)
-        image = image[:, shot.crop_x : shot.crop_x + FRAME].copy()
-        labels = labels[:, shot.crop_x : shot.crop_x + FRAME].copy()
-        if shot.held:
-            paint_things(image, labels, list(self.held[shot.state]))
-        return np.clip(image, 0, 255).astype(np.uint8), labels
+        held = list(self.held[shot.state]) if shot.held else []
+        return view_frame(self._canvas(shot.state), shot.crop_x, FRAME, held)
 
     def _render_canvas(self, state: str) -> tuple[np.ndarray, np.ndarray]:
         image, labels = (layer.copy() for layer in self._room)
@@ -100,111 +97,153 @@ def draw_task(rng: np.random.Generator, scene_num: int, task_type: str) -> TaskE
             return episode
 
 
+@dataclass(frozen=True)
+class _Draw:
+    """What a task builder draws from: the base plan, the room's kinds, the episode's label ids and its script."""
+
+    rng: np.random.Generator
+    base: EpisodePlan
+    objects: list[catalog.ObjectKind]
+    receptacles: list[catalog.ReceptacleKind]
+    ids: LabelIds
+    script: _Script
+
+    @property
+    def dest_kind(self) -> catalog.ReceptacleKind:
+        return catalog.RECEPTACLE_BY_TYPE[self.base.put.main.type_name]
+
+
 def _try_task(rng, scene_num: int, task_type: str) -> TaskEpisode | None:
     base = plan_episode(rng, scene_num)
     room = catalog.room_of_scene(scene_num)
-    objects = [o for o in catalog.OBJECTS if room in o.rooms]
-    receptacles = [r for r in catalog.RECEPTACLES if room in r.rooms]
-    target_type = base.target.type_name
-    dest_kind = catalog.RECEPTACLE_BY_TYPE[base.put.main.type_name]
-    ids = _Labels()
+    ids = LabelIds()
     ids.next = max(p.thing.label for p in _base_things(base)) + 1
-    locations = {"pick": base.pick, "put": base.put}
-    script = _Script(rng, base, locations)
-    mrecep = None
-    if task_type in APPLIANCES:
-        appliance, verb = APPLIANCES[task_type]
-        kind = catalog.RECEPTACLE_BY_TYPE[appliance]
-        if dest_kind.type_name == appliance or target_type.removesuffix("Sliced") in catalog.NOT_ON.get(appliance, ()):
-            return None
-        via = _location(rng, ids, kind, receptacles, objects)
-        inside = _placed_object(rng, base.target, via, kind)
-        if inside is None:
-            return None
-        script.locations["via"] = via
-        script.fetch(base.target)
-        script.goto("via")
-        if kind.openable:
-            script.interact("OpenObject", via.main, opens=True)
-        script.put(base.target, via.main, inside, high=False)
-        if kind.openable:
-            script.interact("CloseObject", via.main, opens=False)
-        if appliance == "Microwave":
-            script.interact("ToggleObjectOn", via.main)
-            script.interact("ToggleObjectOff", via.main)
-        if kind.openable:
-            script.interact("OpenObject", via.main, opens=True)
-        script.pickup(inside, via.main, high=False)
-        if kind.openable:
-            script.interact("CloseObject", via.main, opens=False)
-        script.high_step(verb, base.target, via.main)
-        script.deliver(inside, base.placed)
-    elif task_type == PICK_TWO:
-        if base.sliced:
-            return None
-        kind = catalog.OBJECT_BY_TYPE[target_type]
-        second = _fetched_object(rng, ids, kind, False, replace(base.pick, objects=base.pick.objects + (base.target,)))
-        if second is None:
-            return None
-        second_placed = _placed_object(
-            rng, second, replace(base.put, objects=base.put.objects + (base.placed,)), dest_kind
-        )
-        if second_placed is None:
-            return None
-        script.here["pick"].append(second)
-        script.fetch(base.target)
-        script.deliver(base.target, base.placed)
-        script.goto("pick")
-        script.pickup(second, base.pick.main)
-        script.deliver(second, second_placed)
-    else:  # movable receptacle
-        size = catalog.OBJECT_BY_TYPE[target_type.removesuffix("Sliced")].size[0]
-        kinds = [
-            k
-            for k in MOVABLE_KINDS
-            if k != target_type and any(o.type_name == k for o in objects) and catalog.OBJECT_BY_TYPE[k].size[0] > size
-        ]  # what fits in it
-        if base.sliced or dest_kind.openable or not kinds:
-            return None
-        sources = [r for r in receptacles if not r.openable and r.style not in ("hanger", "bin")]
-        via = _location(rng, ids, sources[rng.integers(len(sources))], receptacles, objects)
-        mrecep = _fetched_object(rng, ids, catalog.OBJECT_BY_TYPE[kinds[rng.integers(len(kinds))]], False, via)
-        if mrecep is None:
-            return None
-        carried = _placed_object(rng, mrecep, base.put, dest_kind)
-        if carried is None:
-            return None
-        script.locations["via"] = via
-        script.here["via"].append(mrecep)
-        inside = _inside(base.target, mrecep.thing.box, mrecep.thing.box, mrecep)
-        script.fetch(base.target)
-        script.goto("via")
-        script.put(base.target, mrecep, inside)
-        script.pickup(mrecep, via.main, with_inside=inside)
-        script.deliver(mrecep, carried, with_inside=_inside(inside, mrecep.thing.box, carried.thing.box, carried))
+    script = _Script(rng, base, {"pick": base.pick, "put": base.put})
+    draw = _Draw(
+        rng,
+        base,
+        [o for o in catalog.OBJECTS if room in o.rooms],
+        [r for r in catalog.RECEPTACLES if room in r.rooms],
+        ids,
+        script,
+    )
+    drawn = TASK_BUILDERS[task_type](draw, task_type)
+    if drawn is None:
+        return None
     script.end()
     renderer = TaskRenderer(base, script.canvases, script.held)
     masks = interaction_masks(script.actions, renderer)
     if masks is None:
         return None
-    things = _base_things(base) + tuple(
-        p
-        for loc in ("via",)
-        if loc in script.locations
-        for p in script.locations[loc].furniture + script.locations[loc].objects
-    )
-    extra = tuple(p for placed in script.here.values() for p in placed)
-    labelled = {p.thing.label: p for p in things + extra}
     return TaskEpisode(
         task_type,
         base,
-        mrecep,
+        drawn[0] if drawn else None,
         tuple(script.actions),
         tuple(script.high),
         renderer,
         masks,
-        tuple(labelled[k] for k in sorted(labelled)),
+        _labelled_things(base, script),
     )
+
+
+def _labelled_things(base: EpisodePlan, script: _Script) -> tuple[Placed, ...]:
+    """Every thing of the episode with a label, each label once, in label order."""
+    via = script.locations.get("via")
+    things = _base_things(base) + ((via.furniture + via.objects) if via is not None else ())
+    extra = tuple(p for placed in script.here.values() for p in placed)
+    labelled = {p.thing.label: p for p in things + extra}
+    return tuple(labelled[k] for k in sorted(labelled))
+
+
+def _appliance_task(draw: _Draw, task_type: str) -> tuple[Placed, ...] | None:
+    """Heat, cool or clean: into the appliance, its doors and toggles, out again, then to the destination.
+    Each builder returns the episode's movable receptacle (none here), or None where the draw does not suit."""
+    rng, base, script = draw.rng, draw.base, draw.script
+    appliance, verb = APPLIANCES[task_type]
+    kind = catalog.RECEPTACLE_BY_TYPE[appliance]
+    target_type = base.target.type_name
+    if draw.dest_kind.type_name == appliance or target_type.removesuffix("Sliced") in catalog.NOT_ON.get(appliance, ()):
+        return None
+    via = draw_location(rng, draw.ids, kind, draw.receptacles, draw.objects)
+    inside = placed_object(rng, base.target, via, kind)
+    if inside is None:
+        return None
+    script.locations["via"] = via
+    script.fetch(base.target)
+    script.goto("via")
+    if kind.openable:
+        script.interact("OpenObject", via.main, opens=True)
+    script.put(base.target, via.main, inside, high=False)
+    if kind.openable:
+        script.interact("CloseObject", via.main, opens=False)
+    if appliance == "Microwave":
+        script.interact("ToggleObjectOn", via.main)
+        script.interact("ToggleObjectOff", via.main)
+    if kind.openable:
+        script.interact("OpenObject", via.main, opens=True)
+    script.pickup(inside, via.main, high=False)
+    if kind.openable:
+        script.interact("CloseObject", via.main, opens=False)
+    script.high_step(verb, base.target, via.main)
+    script.deliver(inside, base.placed)
+    return ()
+
+
+def _pick_two_task(draw: _Draw, task_type: str) -> tuple[Placed, ...] | None:
+    """Two objects of the target type, fetched one after the other to one receptacle."""
+    rng, base, script = draw.rng, draw.base, draw.script
+    if base.sliced:
+        return None
+    kind = catalog.OBJECT_BY_TYPE[base.target.type_name]
+    second = fetched_object(rng, draw.ids, kind, False, replace(base.pick, objects=base.pick.objects + (base.target,)))
+    if second is None:
+        return None
+    second_put = replace(base.put, objects=base.put.objects + (base.placed,))
+    second_placed = placed_object(rng, second, second_put, draw.dest_kind)
+    if second_placed is None:
+        return None
+    script.here["pick"].append(second)
+    script.fetch(base.target)
+    script.deliver(base.target, base.placed)
+    script.goto("pick")
+    script.pickup(second, base.pick.main)
+    script.deliver(second, second_placed)
+    return ()
+
+
+def _movable_task(draw: _Draw, task_type: str) -> tuple[Placed, ...] | None:
+    """The object into a movable receptacle (one it fits in) at a third location, that carried to the destination."""
+    rng, base, script = draw.rng, draw.base, draw.script
+    target_type = base.target.type_name
+    size = catalog.OBJECT_BY_TYPE[target_type.removesuffix("Sliced")].size[0]
+    kinds = [
+        k
+        for k in MOVABLE_KINDS
+        if k != target_type and any(o.type_name == k for o in draw.objects) and catalog.OBJECT_BY_TYPE[k].size[0] > size
+    ]
+    if base.sliced or draw.dest_kind.openable or not kinds:
+        return None
+    sources = [r for r in draw.receptacles if not r.openable and r.style not in ("hanger", "bin")]
+    via = draw_location(rng, draw.ids, sources[rng.integers(len(sources))], draw.receptacles, draw.objects)
+    mrecep = fetched_object(rng, draw.ids, catalog.OBJECT_BY_TYPE[kinds[rng.integers(len(kinds))]], False, via)
+    if mrecep is None:
+        return None
+    carried = placed_object(rng, mrecep, base.put, draw.dest_kind)
+    if carried is None:
+        return None
+    script.locations["via"] = via
+    script.here["via"].append(mrecep)
+    inside = _inside(base.target, mrecep.thing.box, mrecep.thing.box, mrecep)
+    script.fetch(base.target)
+    script.goto("via")
+    script.put(base.target, mrecep, inside)
+    script.pickup(mrecep, via.main, with_inside=inside)
+    script.deliver(mrecep, carried, with_inside=_inside(inside, mrecep.thing.box, carried.thing.box, carried))
+    return (mrecep,)
+
+
+TASK_BUILDERS = {PICK_TWO: _pick_two_task, MOVABLE: _movable_task} | dict.fromkeys(APPLIANCES, _appliance_task)
 
 
 def _base_things(base: EpisodePlan) -> tuple[Placed, ...]:
@@ -258,9 +297,9 @@ class _Script:
 
     def goto(self, to: str) -> None:
         high_idx = len(self.high)
-        self.actions += _navigation(self.rng, high_idx, [self.state(), self.state(to)], held=bool(self.holding))
+        self.actions += navigation_actions(self.rng, high_idx, [self.state(), self.state(to)], held=bool(self.holding))
         self.at = to
-        self.high.append(_goto(high_idx, self.locations[to].main, self.locations[to].grid))
+        self.high.append(goto_step(high_idx, self.locations[to].main, self.locations[to].grid))
 
     def fetch(self, obj: Placed) -> None:
         self.goto("pick")
@@ -281,7 +320,7 @@ class _Script:
         before = self.state()
         moved = [obj] + ([with_inside] if with_inside else [])
         self.here[self.at] = [p for p in self.here[self.at] if p not in moved]
-        held_box = _held_box(self.rng, obj.thing.box)
+        held_box = draw_held_box(self.rng, obj.thing.box)
         self.holding = (replace(obj.thing, box=held_box),)
         if with_inside is not None:
             self.holding += (_inside(with_inside, obj.thing.box, held_box, obj).thing,)
@@ -291,7 +330,7 @@ class _Script:
                 {"action": "PickupObject", "objectId": obj.object_id},
                 "PickupObject",
                 len(self.high),
-                _block(before, False, 5) + _block(after, True, 10),
+                still_shots(before, False, 5) + still_shots(after, True, 10),
                 obj,
             )
         )
@@ -313,7 +352,13 @@ class _Script:
             "receptacleObjectId": receptacle.object_id,
         }
         self.actions.append(
-            LowAction(api, "PutObject", len(self.high), _block(before, True, 5) + _block(after, False, 10), receptacle)
+            LowAction(
+                api,
+                "PutObject",
+                len(self.high),
+                still_shots(before, True, 5) + still_shots(after, False, 10),
+                receptacle,
+            )
         )
         if high:
             self._high_action("PutObject", obj, receptacle)
@@ -331,7 +376,7 @@ class _Script:
                 {"action": action, "objectId": receptacle.object_id},
                 action,
                 len(self.high),
-                _block(before, held, 2) + _block(after, held, 2),
+                still_shots(before, held, 2) + still_shots(after, held, 2),
                 receptacle,
             )
         )
@@ -344,8 +389,8 @@ class _Script:
                 "high_idx": len(self.high),
                 "planner_action": {
                     "action": verb,
-                    "coordinateObjectId": [base_type, _coordinates(obj)],
-                    "coordinateReceptacleObjectId": [receptacle.type_name, _coordinates(receptacle)],
+                    "coordinateObjectId": [base_type, alfred_coordinates(obj)],
+                    "coordinateReceptacleObjectId": [receptacle.type_name, alfred_coordinates(receptacle)],
                     "forceVisible": True,
                     "objectId": receptacle.object_id,
                 },
@@ -357,8 +402,8 @@ class _Script:
         args = [base_type.lower()] + ([receptacle.type_name.lower()] if action == "PutObject" else [])
         planner = {
             "action": action,
-            "coordinateObjectId": [base_type, _coordinates(obj)],
-            "coordinateReceptacleObjectId": [receptacle.type_name, _coordinates(receptacle)],
+            "coordinateObjectId": [base_type, alfred_coordinates(obj)],
+            "coordinateReceptacleObjectId": [receptacle.type_name, alfred_coordinates(receptacle)],
             "forceVisible": True,
             "objectId": obj.object_id,
         }
@@ -387,30 +432,11 @@ def task_dir_name(episode: TaskEpisode, scene: int) -> str:
 def task_traj_data(rng: np.random.Generator, episode: TaskEpisode, task_id: str) -> dict:
     """The traj_data.json content of a task episode, with the key structure of ALFRED's files."""
     plan = episode.base
-    images, low = [], []
-    for index, action in enumerate(episode.actions):
-        images += [
-            {"high_idx": action.high_idx, "image_name": f"{len(images) + k:09d}.png", "low_idx": index}
-            for k in range(len(action.shots))
-        ]
-        args = interaction_args(episode.masks[index]) if index in episode.masks else {}
-        low.append(
-            {
-                "api_action": action.api_action,
-                "discrete_action": {"action": action.discrete_action, "args": args},
-                "high_idx": action.high_idx,
-            }
-        )
+    images, low = images_and_low_actions(episode.actions, episode.masks)
     scene = traj_scene(rng, plan, [p for p in episode.things if p.on])
     return {
         "images": images,
-        "pddl_params": {
-            "mrecep_target": episode.mrecep.type_name if episode.mrecep else "",
-            "object_sliced": plan.sliced,
-            "object_target": plan.target.type_name.removesuffix("Sliced"),
-            "parent_target": plan.put.main.type_name,
-            "toggle_target": "",
-        },
+        "pddl_params": pddl_params(plan, episode.mrecep.type_name if episode.mrecep else ""),
         "plan": {"high_pddl": list(episode.high), "low_actions": low},
         "scene": scene,
         "task_id": task_id,
