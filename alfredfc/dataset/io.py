@@ -4,9 +4,10 @@ canonical JSON, JSONL reading and checksums.
 Every writer writes to ``<name>.tmp-<pid>`` in the same folder, flushes and fsyncs, then renames; a rename within
 one file system is atomic, so a reader (or a resumed build) sees either the old file or the whole new one. Every
 file alfredfc writes goes through here, with two kinds of exception: the synthetic roots skip the fsync
-(``durable=False``: thousands of frames, 8 ms each; a root cut short is written again, never resumed), and what is
-written a piece at a time is written under a temporary name and renamed whole (the export's Parquet folder) or
-appended to with its torn last line dropped on reading (the detector's ``train.log``, a line per step).
+(``durable=False``: thousands of frames, each fsync a disk round trip; a root cut short is written again, never
+resumed), and what is written a piece at a time is written under a temporary name and renamed whole (the export's
+Parquet folder) or appended to with its torn last line dropped on reading (the detector's ``train.log``, a line per
+step).
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ state dict is the weights file's.
 
 ``amp`` (off by default so features match float32 runs to rounding) runs the backbone + FPN, most of the FLOPs,
 under autocast, float16 on CUDA and bfloat16 on the CPU, and hands float32 maps on. On a CPU with AVX512-BF16 or AMX
-bfloat16 convolutions run at twice the float32 rate (measured: ResNet-50 FPN at 800 px 0.51 s against 1.02 s on 2
-Zen 4 cores); elsewhere oneDNN emulates them, slower than float32. The RPN, ROI heads and fc6 pooling stay float32:
+bfloat16 convolutions run faster than float32 (docs/results.md, "Detect stage"); elsewhere oneDNN emulates them,
+slower than float32. The RPN, ROI heads and fc6 pooling stay float32:
 torchvision's BoxCoder decodes in the deltas' dtype, and float16 coordinates are only 0.5-1 px exact at 800-1333 px
 (bfloat16: 4-8 px), so autocasting them would move boxes.
 

@@ -5,7 +5,7 @@ The funnel, and why by default it halves the width and keeps the sequence.
 The paper (Sec. IV-C, V-B): layer 1 takes H^(1) = (K + D_l + 1) x 768, i.e. H counts every position times the
 width; "the dimension of the query, key, and value in the l (>1)-th layer is computed as H^(l) = floor(H^(l-1)/2)",
 "the number of attention heads ... A^(l) = floor(A^(l-1)/2)", by max-pooling applied to query, key and value.
-Halving H once means pooling ONE axis; pooling both (sequence pairs and width, as alfredfc did before) gives H/4.
+Halving H once means pooling ONE axis; pooling both (sequence pairs and width) gives H/4.
 Which axis the text does not name; three facts decide for the width:
 - "dimension of the query, key, and value" is the size of those vectors, which is the width;
 - heads halve with it: at half width and half heads every head keeps BERT's 64 channels (384 / 6), whereas a
