@@ -324,7 +324,7 @@ def test_report_of_an_export(exported, built_dataset, tmp_path):
     """``alfredfc report`` on an export: what its rows hold (kinds, labels, candidates, pictures, provenance)."""
     from helpers import Page, decode_data_uri
 
-    from alfredfc.report import SECTIONS
+    from alfredfc.report.markup import SECTIONS
 
     page_path = tmp_path / "export.html"
     assert main(["report", str(exported), "--out", str(page_path)]) == 0

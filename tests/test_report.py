@@ -18,7 +18,8 @@ from helpers import Page, build_args, decode_data_uri
 from alfredfc.cli import main
 from alfredfc.dataset.format import load_contents
 from alfredfc.inspect.stats import dataset_stats
-from alfredfc.report import PAPER_TEXT, SECTIONS
+from alfredfc.report.markup import SECTIONS
+from alfredfc.report.sections import PAPER_TEXT
 
 # what a crowd worker (or an attacker) may type: a script, an event handler, markup, entities
 PLANTED = (
