@@ -45,6 +45,24 @@ def load_checkpoint(
     return checkpoint
 
 
+def resume(
+    path: Path,
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    error: type[AlfredfcError],
+    rng_key: str,
+    generators: Mapping[str, torch.Generator] | None = None,
+) -> dict | None:
+    """A resume for either trainer: ``load_checkpoint``, then torch's global RNG state (saved under ``rng_key``) and
+    each named generator's put back, so the resumed run draws what the uninterrupted one would; None: a fresh start."""
+    checkpoint = load_checkpoint(path, model, optimizer, error)
+    if checkpoint is not None:
+        torch.set_rng_state(checkpoint[rng_key])
+        for key, generator in (generators or {}).items():
+            generator.set_state(checkpoint[key])
+    return checkpoint
+
+
 def read_state_dict(path: Path, error: type[AlfredfcError]) -> Mapping[str, torch.Tensor]:
     """A plain state dict (name -> tensor) from ``path``; anything else raises ``error`` naming the file."""
     try:

@@ -2,9 +2,9 @@
 
 Two float32 runs of one detector (another CPU kind, another batch size, another oneDNN kernel) differ by the order
 of their sums; each lies within this script's figures of the float64 result, so two of them lie within twice that.
-The test suite's tolerances for features, boxes and scores (tests/test_detect.py) are set from these figures and
-from the difference it absorbs itself: the stage batched against one frame at a time (``--batch-size``), where the
-boxes' own noise moves the pooled features too.
+The test suite's tolerances for features, boxes and scores (tests/helpers.py, used by tests/detector/test_detect.py)
+are set from these figures and from the difference it absorbs itself: the stage batched against one frame at a time
+(``--batch-size``), where the boxes' own noise moves the pooled features too.
 Per frame: fc6 of the stage's own boxes (``regions_for_boxes``) against a float64 copy of the model pooling the same
 boxes, as a share of the frame's feature scale (its largest fc6 value), and the largest relative error of one
 element (large near zero: why features are compared against their scale); boxes (px) and scores of the float32

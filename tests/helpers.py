@@ -39,7 +39,11 @@ from alfredfc.stages.samples import PairCandidates
 
 SYNTH_EPISODES = 20
 SYNTH_SEED = 7
-SHARED = Path(__file__).resolve().parents[2] / "shared"  # the real data beside the checkout, where it is
+TESTS = Path(__file__).resolve().parent  # tests/ (its subfolders mirror the alfredfc package)
+REPO = TESTS.parent
+FIXTURES = TESTS / "fixtures"
+VENDORED_JSON = FIXTURES / "alfred-json" / "json_2.1.0"  # nine real trajectory files, on every machine
+SHARED = REPO.parent / "shared"  # the real data beside the checkout, where it is
 
 
 def shared_marks(relative: str) -> list:

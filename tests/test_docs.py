@@ -8,13 +8,12 @@ from __future__ import annotations
 import argparse
 import re
 import shlex
-from pathlib import Path
 
 import pytest
+from helpers import REPO
 
 from alfredfc.cli import build_parser
 
-REPO = Path(__file__).resolve().parents[1]
 PAGES = sorted([REPO / "README.md", REPO / "CONTRIBUTING.md", *(REPO / "docs").glob("*.md")])
 FENCE = re.compile(r"^\s*```(\w*)\s*$")
 INLINE = re.compile(r"`((?:alfredfc|python3?|bash|torchrun) [^`]+)`")

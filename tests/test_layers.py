@@ -7,10 +7,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import FIXTURES
 
 from alfredfc.cli import DESCRIPTION
 from alfredfc.dataset.format import FEATURE_DIM
@@ -18,7 +18,7 @@ from alfredfc.recipe.build import RegionsConfig
 from alfredfc.recipe.detector import DetectorConfig
 from alfredfc.region_sources import REGION_SOURCES, RegionSource
 
-FIXTURES = Path(__file__).parent / "fixtures" / "alfred-json"
+ALFRED_JSON = FIXTURES / "alfred-json"
 
 
 def run_cli_in_fresh_python(argv: list[str]) -> dict:
@@ -35,7 +35,7 @@ def run_cli_in_fresh_python(argv: list[str]) -> dict:
 
 @pytest.mark.parametrize(
     "argv",
-    [["--help"], ["scan", "--alfred-root", str(FIXTURES)], ["build", "--help"], ["train", "--help"]],
+    [["--help"], ["scan", "--alfred-root", str(ALFRED_JSON)], ["build", "--help"], ["train", "--help"]],
     ids=["help", "scan", "build-help", "train-help"],
 )
 def test_help_and_scan_load_no_torch(argv):

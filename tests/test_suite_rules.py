@@ -8,7 +8,12 @@ import re
 from pathlib import Path
 
 TESTS = Path(__file__).resolve().parent
-MODULES = sorted(p for p in TESTS.glob("*.py") if p.name not in ("helpers.py", "conftest.py"))
+MODULES = sorted(
+    p for p in TESTS.rglob("*.py") if p.name not in ("helpers.py", "conftest.py") and "fixtures" not in p.parts
+)
+# tests/ mirrors the package: a folder per alfredfc package (e2e: the slow end-to-end CLI runs), the rules above
+FOLDERS = ("alfred", "dataset", "detector", "e2e", "export", "inspect", "model", "recipe", "stages", "synth")
+FOLDERS += ("training",)
 
 
 def _offenders(pattern: str) -> list[str]:
@@ -26,3 +31,14 @@ def test_slow_marks_tests_not_modules():
 
 def test_shared_is_reached_through_helpers():
     assert _offenders(r"""/ ["']shared["']""") == []
+
+
+def test_tests_mirror_the_package():
+    """Every test module sits in the folder of what it tests; the top holds only the whole-tool checks."""
+    package = {p.name for p in (TESTS.parent / "alfredfc").iterdir() if (p / "__init__.py").is_file()}
+    assert set(FOLDERS) - {"e2e"} <= package
+    folders = {p.parent.name for p in MODULES if p.parent != TESTS}
+    assert folders == set(FOLDERS)
+    top = {p.name for p in MODULES if p.parent == TESTS and p.name.startswith("test_")}
+    whole_tool = ("cli", "docs", "layers", "packaging", "safety", "suite_rules")
+    assert top <= {f"test_{name}.py" for name in whole_tool}

@@ -24,7 +24,7 @@ import torch
 from tqdm import tqdm
 
 from alfredfc.alfred.types import ALFRED_TYPES
-from alfredfc.checkpoint import load_checkpoint, read_state_dict, save_atomic, save_checkpoint
+from alfredfc.checkpoint import read_state_dict, resume, save_atomic, save_checkpoint
 from alfredfc.dataset.io import blocking_file, sha256_file, write_json_atomic, write_text_atomic
 from alfredfc.detector.dataset import detection_frames, frame_targets, usable_scans
 from alfredfc.detector.model import detector_model
@@ -71,86 +71,84 @@ def class_names() -> tuple[str, ...]:
 def train_detector(request: TrainRequest) -> TrainSummary:
     started = time.perf_counter()
     out, recipe = Path(request.out), request.recipe
-    data, train = recipe.data, recipe.train
+    _prepare_out(out, _stamp(request), request.force)
+    data = recipe.data
+    frames = detection_frames(usable_scans(request.alfred_root, data.alfred_splits, data.task_types), data.frame_stride)
     names = class_names()
-    stamp = {
-        "recipe": recipe_dict(recipe),
+    save_class_names(out / CLASSES_FILE, names)
+    iterations = recipe.train.iterations
+    if (out / WEIGHTS_FILE).is_file() and not (out / CHECKPOINT_FILE).exists():
+        return _summary(out, len(frames), iterations, iterations, started)
+    device = torch.device(recipe.train.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise DetectorTrainError(f"train.device {recipe.train.device!r} asked for, but torch sees no CUDA device")
+    torch.manual_seed(recipe.seed)
+    model = _start_model(recipe, len(names), request.weights).to(device)
+    optimizer = make_optimizer([p for p in model.parameters() if p.requires_grad], recipe.train)
+    order = torch.Generator().manual_seed(recipe.seed)
+    checkpoint = resume(out / CHECKPOINT_FILE, model, optimizer, DetectorTrainError, "torch_rng", {"order_rng": order})
+    resumed_at = int(checkpoint["step"]) if checkpoint is not None else 0
+    _truncate_log(out, resumed_at)
+    model.train()
+    if request.weights is not None:
+        _freeze_batch_norm(model)
+    step = _train_steps(model, optimizer, order, _TrainData(frames, names, device), recipe, resumed_at, request)
+    save_atomic({k: v.detach().cpu() for k, v in model.state_dict().items()}, out / WEIGHTS_FILE)
+    (out / CHECKPOINT_FILE).unlink()
+    return _summary(out, len(frames), step, resumed_at, started)
+
+
+@dataclass(frozen=True)
+class _TrainData:
+    frames: list
+    names: tuple[str, ...]
+    device: torch.device
+
+
+def _stamp(request: TrainRequest) -> dict:
+    """What makes a run the same run: a rerun with this stamp resumes, another needs --force."""
+    return {
+        "recipe": recipe_dict(request.recipe),
         "alfred_root": str(Path(request.alfred_root).resolve()),
         "start_weights": str(request.weights) if request.weights else None,
         "start_weights_sha256": sha256_file(request.weights) if request.weights else None,
         "freeze_batch_norm": request.weights is not None,
     }
-    _prepare_out(out, stamp, request.force)
-    frames = detection_frames(usable_scans(request.alfred_root, data.alfred_splits, data.task_types), data.frame_stride)
-    save_class_names(out / CLASSES_FILE, names)
-    iterations = train.iterations
-    if (out / WEIGHTS_FILE).is_file() and not (out / CHECKPOINT_FILE).exists():
-        return TrainSummary(
-            out,
-            out / WEIGHTS_FILE,
-            out / CLASSES_FILE,
-            len(frames),
-            iterations,
-            iterations,
-            *_loss_ends(out),
-            time.perf_counter() - started,
-        )
 
-    device = torch.device(train.device)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise DetectorTrainError(f"train.device {train.device!r} asked for, but torch sees no CUDA device")
-    torch.manual_seed(recipe.seed)
-    architecture = DetectorConfig(**asdict(recipe.model))  # the build's detector of these weights, [model] given
+
+def _start_model(recipe: DetectorTrainRecipe, num_classes: int, weights: Path | None) -> torch.nn.Module:
+    """The build's detector of these weights ([model] given), from the start weights (BatchNorm frozen) or none."""
+    architecture = DetectorConfig(**asdict(recipe.model))
     model = detector_model(
         recipe.model.backbone,
-        len(names),
+        num_classes,
         **architecture.fasterrcnn_options(),
-        box_batch_size_per_image=train.box_batch_size_per_image,
-        rpn_post_nms_top_n_train=train.rpn_post_nms_top_n_train,
+        box_batch_size_per_image=recipe.train.box_batch_size_per_image,
+        rpn_post_nms_top_n_train=recipe.train.rpn_post_nms_top_n_train,
     )
-    if request.weights is not None:
-        load_start_weights(model, Path(request.weights))
+    if weights is not None:
+        load_start_weights(model, Path(weights))
         _freeze_batch_norm(model)
-    model.to(device)
-    optimizer = make_optimizer([p for p in model.parameters() if p.requires_grad], train)
-    order = torch.Generator().manual_seed(recipe.seed)
-    checkpoint = load_checkpoint(out / CHECKPOINT_FILE, model, optimizer, DetectorTrainError)
-    step = 0
-    if checkpoint is not None:
-        torch.set_rng_state(checkpoint["torch_rng"])
-        order.set_state(checkpoint["order_rng"])
-        step = int(checkpoint["step"])
-    resumed_at = step
-    _truncate_log(out, step)
+    return model
 
-    min_area, batch_size, flip = data.min_area, train.batch_size, train.horizontal_flip
-    model.train()
-    if request.weights is not None:
-        _freeze_batch_norm(model)
-    bar = tqdm(total=iterations, initial=step, desc="detector train", unit="step", disable=not request.progress)
+
+def _train_steps(model, optimizer, order, data: _TrainData, recipe: DetectorTrainRecipe, step: int, request) -> int:
+    """The step loop from ``step``: a seeded batch, the loss logged per step, a checkpoint every checkpoint_every."""
+    train, out = recipe.train, Path(request.out)
+    bar = tqdm(total=train.iterations, initial=step, desc="detector train", unit="step", disable=not request.progress)
     with open(out / LOG_FILE, "a", encoding="utf-8") as log:
-        while step < iterations:
-            rate = learning_rate(step, iterations, float(train.learning_rate), train.warmup_iterations)
+        while step < train.iterations:
+            rate = learning_rate(step, train.iterations, float(train.learning_rate), train.warmup_iterations)
             for group in optimizer.param_groups:
                 group["lr"] = rate
-            picks = torch.randint(len(frames), (batch_size,), generator=order).tolist()
-            flips = (torch.rand(batch_size, generator=order) < 0.5).tolist() if flip else [False] * batch_size
-            images, targets = _batch([frame_targets(frames[i], names, min_area) for i in picks], flips, device)
-            losses = model(images, targets)
-            total = sum(losses.values())
-            values = {k: float(v.detach()) for k, v in losses.items()}
-            if not torch.isfinite(total):
-                raise DetectorTrainError(f"step {step}: the loss is {values}; lower train.learning_rate")
-            optimizer.zero_grad(set_to_none=True)
-            total.backward()
-            optimizer.step()
+            values = _step(model, optimizer, order, data, recipe, step)
             step += 1
             entry = {"step": step, "lr": rate, "loss": sum(values.values()), **values}
             log.write(json.dumps(entry) + "\n")
             log.flush()
             bar.update(1)
             bar.set_postfix(loss=f"{entry['loss']:.3f}")
-            if step % train.checkpoint_every == 0 or step == iterations:
+            if step % train.checkpoint_every == 0 or step == train.iterations:
                 save_checkpoint(
                     out / CHECKPOINT_FILE,
                     model,
@@ -160,14 +158,34 @@ def train_detector(request: TrainRequest) -> TrainSummary:
                     order_rng=order.get_state(),
                 )
     bar.close()
-    save_atomic({k: v.detach().cpu() for k, v in model.state_dict().items()}, out / WEIGHTS_FILE)
-    (out / CHECKPOINT_FILE).unlink()
+    return step
+
+
+def _step(model, optimizer, order, data: _TrainData, recipe: DetectorTrainRecipe, step: int) -> dict[str, float]:
+    """One optimiser step on a batch drawn (with flips) from ``order``; its losses by name."""
+    batch_size, flip = recipe.train.batch_size, recipe.train.horizontal_flip
+    picks = torch.randint(len(data.frames), (batch_size,), generator=order).tolist()
+    flips = (torch.rand(batch_size, generator=order) < 0.5).tolist() if flip else [False] * batch_size
+    targets = [frame_targets(data.frames[i], data.names, recipe.data.min_area) for i in picks]
+    images, targets = _batch(targets, flips, data.device)
+    losses = model(images, targets)
+    total = sum(losses.values())
+    values = {k: float(v.detach()) for k, v in losses.items()}
+    if not torch.isfinite(total):
+        raise DetectorTrainError(f"step {step}: the loss is {values}; lower train.learning_rate")
+    optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    optimizer.step()
+    return values
+
+
+def _summary(out: Path, frames: int, steps: int, resumed_at: int, started: float) -> TrainSummary:
     return TrainSummary(
         out,
         out / WEIGHTS_FILE,
         out / CLASSES_FILE,
-        len(frames),
-        step,
+        frames,
+        steps,
         resumed_at,
         *_loss_ends(out),
         time.perf_counter() - started,

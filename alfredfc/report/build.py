@@ -11,7 +11,7 @@ import numpy as np
 import alfredfc
 from alfredfc.dataset.format import FRAMES, Contents, load_region_array
 from alfredfc.inspect import show
-from alfredfc.inspect.plot import grouped_bars, stats_charts
+from alfredfc.inspect.plot import stats_charts
 from alfredfc.inspect.stats import DatasetStats, dataset_stats
 from alfredfc.report.markup import Raw, charts, e, page, share_bar, table
 from alfredfc.report.sections import (
@@ -21,6 +21,7 @@ from alfredfc.report.sections import (
     kinds_and_labels,
     manifest_section,
     paper_table,
+    tenths_chart,
 )
 from alfredfc.stages.assemble import ground_truth_found
 
@@ -111,12 +112,8 @@ def masks_section(stats: DatasetStats, contents: Contents) -> str:
         for method in methods
     }
     series["rejected (mask_uncertain)"] = histogram(rejected, TENTHS)
-    chart = grouped_bars(
-        "mask confidence (replay masks are exact: 1.0)",
-        [f"{low:.1f}" for low in TENTHS[:-1]],
-        series,
-        xlabel="confidence (bin start)",
-        ylabel="image pairs",
+    chart = tenths_chart(
+        "mask confidence (replay masks are exact: 1.0)", series, "confidence (bin start)", "image pairs"
     )
     estimated = (
         ""
@@ -167,13 +164,7 @@ def regions_section(stats: DatasetStats, contents: Contents, all_charts: dict[st
     scores = np.asarray(load_region_array(contents.root, "scores"))
     frames = np.asarray(load_region_array(contents.root, "frame"))
     series = {frame: histogram(scores[frames == k], TENTHS) for k, frame in enumerate(FRAMES)}
-    score_chart = grouped_bars(
-        "detector scores of all regions",
-        [f"{low:.1f}" for low in TENTHS[:-1]],
-        series,
-        xlabel="score (bin start)",
-        ylabel="regions",
-    )
+    score_chart = tenths_chart("detector scores of all regions", series, "score (bin start)", "regions")
     rows = []
     for s in stats.splits:
         for frame in FRAMES:

@@ -14,7 +14,6 @@ import alfredfc
 from alfredfc.dataset.format import FRAMES, SPLITS
 from alfredfc.errors import DatasetError
 from alfredfc.inspect import show
-from alfredfc.inspect.plot import grouped_bars
 from alfredfc.report.markup import charts, e, page, share_bar, table
 from alfredfc.report.sections import (
     TENTHS,
@@ -24,6 +23,7 @@ from alfredfc.report.sections import (
     kinds_and_labels,
     manifest_section,
     paper_table,
+    tenths_chart,
 )
 
 
@@ -129,13 +129,7 @@ def _candidate_charts(tables: dict) -> dict[str, bytes]:
             for split in SPLITS
             for frame in FRAMES
         }
-        candidate_charts[name] = grouped_bars(
-            f"candidates by {title}",
-            [f"{low:.1f}" for low in TENTHS[:-1]],
-            series,
-            xlabel=f"{title} (bin start)",
-            ylabel="candidates",
-        )
+        candidate_charts[name] = tenths_chart(f"candidates by {title}", series, f"{title} (bin start)", "candidates")
     return candidate_charts
 
 

@@ -14,6 +14,7 @@ from alfredfc.dataset.format import SPLITS
 from alfredfc.dataset.kinds import SAMPLE_KINDS
 from alfredfc.errors import DatasetError
 from alfredfc.inspect import show
+from alfredfc.inspect.plot import grouped_bars
 from alfredfc.inspect.stats import IOU_BIN_EDGES
 from alfredfc.inspect.text import TextStats
 from alfredfc.report.markup import Raw, data_img, e, table
@@ -29,6 +30,11 @@ JPEG_QUALITY = 90  # the gallery's pictures: a quarter of their PNG bytes, the b
 
 def histogram(values, edges) -> list[int]:
     return np.histogram(np.asarray(values, np.float64), bins=edges)[0].tolist()
+
+
+def tenths_chart(title: str, series: dict[str, list[int]], xlabel: str, ylabel: str) -> bytes:
+    """Grouped bars over the tenths of [0, 1] (IoU, score, confidence): ``series`` from ``histogram(..., TENTHS)``."""
+    return grouped_bars(title, [f"{low:.1f}" for low in TENTHS[:-1]], series, xlabel=xlabel, ylabel=ylabel)
 
 
 def paper_table(text: TextStats, samples_per_split: dict[str, int], counted: tuple[str, str], column: str) -> str:

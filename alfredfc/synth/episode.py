@@ -53,49 +53,35 @@ def low_actions(rng: np.random.Generator, plan: EpisodePlan) -> list[LowAction]:
     openable = RECEPTACLE_BY_TYPE[dest.type_name].openable
     before_put = "put_open" if openable else "put_closed"
     actions = navigation_actions(rng, 0, ["pick_before"], held=False)
-    actions.append(
-        LowAction(
-            {"action": "PickupObject", "objectId": target.object_id},
-            "PickupObject",
-            1,
-            still_shots("pick_before", False, 5) + still_shots("pick_after", True, 10),
-            target,
-        )
-    )
+    pick_shots = still_shots("pick_before", False, 5) + still_shots("pick_after", True, 10)
+    actions.append(object_action("PickupObject", target, 1, pick_shots))
     actions += navigation_actions(rng, 2, ["pick_after", "put_closed"], held=True)
     if openable:
         actions.append(
-            LowAction(
-                {"action": "OpenObject", "objectId": dest.object_id},
-                "OpenObject",
-                3,
-                still_shots("put_closed", True, 2) + still_shots("put_open", True, 2),
-                dest,
-            )
+            object_action("OpenObject", dest, 3, still_shots("put_closed", True, 2) + still_shots("put_open", True, 2))
         )
-    put_api = {
+    actions.append(put_action(target, dest, 3, still_shots(before_put, True, 5) + still_shots("put_placed", False, 10)))
+    if openable:
+        close_shots = still_shots("put_placed", False, 2) + still_shots("put_closed", False, 2)
+        actions.append(object_action("CloseObject", dest, 3, close_shots))
+    return actions
+
+
+def object_action(action: str, obj: Placed, high_idx: int, shots: tuple[Shot, ...]) -> LowAction:
+    """A low action on one object (PickupObject, OpenObject, ...): its interaction mask is that object's pixels."""
+    return LowAction({"action": action, "objectId": obj.object_id}, action, high_idx, shots, obj)
+
+
+def put_action(obj: Placed, receptacle: Placed, high_idx: int, shots: tuple[Shot, ...]) -> LowAction:
+    """ALFRED's PutObject of ``obj`` into ``receptacle``: its interaction mask is the receptacle's pixels."""
+    api = {
         "action": "PutObject",
         "forceAction": True,
-        "objectId": target.object_id,
+        "objectId": obj.object_id,
         "placeStationary": True,
-        "receptacleObjectId": dest.object_id,
+        "receptacleObjectId": receptacle.object_id,
     }
-    actions.append(
-        LowAction(
-            put_api, "PutObject", 3, still_shots(before_put, True, 5) + still_shots("put_placed", False, 10), dest
-        )
-    )
-    if openable:
-        actions.append(
-            LowAction(
-                {"action": "CloseObject", "objectId": dest.object_id},
-                "CloseObject",
-                3,
-                still_shots("put_placed", False, 2) + still_shots("put_closed", False, 2),
-                dest,
-            )
-        )
-    return actions
+    return LowAction(api, "PutObject", high_idx, shots, receptacle)
 
 
 def still_shots(state: str, held: bool, count: int) -> tuple[Shot, ...]:

@@ -24,7 +24,9 @@ from alfredfc.synth.episode import (
     images_and_low_actions,
     interaction_masks,
     navigation_actions,
+    object_action,
     pddl_params,
+    put_action,
     still_shots,
     traj_scene,
 )
@@ -325,15 +327,8 @@ class _Script:
         if with_inside is not None:
             self.holding += (_inside(with_inside, obj.thing.box, held_box, obj).thing,)
         after = self.state()
-        self.actions.append(
-            LowAction(
-                {"action": "PickupObject", "objectId": obj.object_id},
-                "PickupObject",
-                len(self.high),
-                still_shots(before, False, 5) + still_shots(after, True, 10),
-                obj,
-            )
-        )
+        shots = still_shots(before, False, 5) + still_shots(after, True, 10)
+        self.actions.append(object_action("PickupObject", obj, len(self.high), shots))
         if high:
             self._high_action("PickupObject", obj, source)
 
@@ -344,22 +339,8 @@ class _Script:
         self.holding = ()
         self.here[self.at] += [placed] + ([with_inside] if with_inside else [])
         after = self.state()
-        api = {
-            "action": "PutObject",
-            "forceAction": True,
-            "objectId": obj.object_id,
-            "placeStationary": True,
-            "receptacleObjectId": receptacle.object_id,
-        }
-        self.actions.append(
-            LowAction(
-                api,
-                "PutObject",
-                len(self.high),
-                still_shots(before, True, 5) + still_shots(after, False, 10),
-                receptacle,
-            )
-        )
+        shots = still_shots(before, True, 5) + still_shots(after, False, 10)
+        self.actions.append(put_action(obj, receptacle, len(self.high), shots))
         if high:
             self._high_action("PutObject", obj, receptacle)
 
@@ -371,15 +352,8 @@ class _Script:
             self.opened.discard(receptacle.object_id)
         after = self.state()
         held = bool(self.holding)
-        self.actions.append(
-            LowAction(
-                {"action": action, "objectId": receptacle.object_id},
-                action,
-                len(self.high),
-                still_shots(before, held, 2) + still_shots(after, held, 2),
-                receptacle,
-            )
-        )
+        shots = still_shots(before, held, 2) + still_shots(after, held, 2)
+        self.actions.append(object_action(action, receptacle, len(self.high), shots))
 
     def high_step(self, verb: str, obj: Placed, receptacle: Placed) -> None:
         base_type = obj.type_name.removesuffix("Sliced")

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 
 import torch
 from torch.utils.data import DataLoader
 
 from alfredfc.alfred.manifest import task_type_of
+from alfredfc.export.layout import is_export
 from alfredfc.metrics import Prediction, confusion_counts
 from alfredfc.model.objective import compute_outputs
 from alfredfc.model.tokenizer import encode
-from alfredfc.training.data import collate
+from alfredfc.rank import rank_split
+from alfredfc.training.data import collate, open_split
 
 
 def make_tokenize(tokenizer):
@@ -59,10 +63,32 @@ def predict(model, dataset, tokenizer, device: torch.device, batch_size: int = 6
 def evaluate(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> dict:
     """Accuracy on y, mean loss, the TP / TN / FP / FN counts and the accuracy per task type over a split."""
     predictions, loss = predict(model, dataset, tokenizer, device, batch_size)
+    return split_summary(predictions, loss, dataset.samples)
+
+
+def split_summary(predictions: list[Prediction], loss: float, samples) -> dict:
     return {
         **prediction_summary(predictions, loss),
-        "per_task_type": accuracy_per_task_type(predictions, dataset.samples),
+        "per_task_type": accuracy_per_task_type(predictions, samples),
     }
+
+
+@dataclass(frozen=True)
+class SplitResult:
+    """A trained model on one split: every prediction, their summary (``evaluate``'s) and the ranking evaluation
+    (None on an export, which has no pairs to rank)."""
+
+    predictions: list[Prediction]
+    summary: dict
+    ranking: dict | None
+
+
+def evaluate_split(model, tokenizer, data: Path, split: str, device: torch.device, batch_size: int = 64) -> SplitResult:
+    """The end-of-run evaluation, one for ``train`` (its test split) and ``evaluate`` (any split)."""
+    dataset = open_split(data, split, model.config.context_regions)
+    predictions, loss = predict(model, dataset, tokenizer, device, batch_size)
+    ranking = None if is_export(data) else rank_split(model, tokenizer, data, split, device)
+    return SplitResult(predictions, split_summary(predictions, loss, dataset.samples), ranking)
 
 
 def prediction_summary(predictions: list[Prediction], loss: float) -> dict:

@@ -10,6 +10,7 @@ import dataclasses
 import io
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -17,18 +18,16 @@ import torch.distributed as dist
 from torch import nn
 from tqdm import tqdm
 
-from alfredfc.checkpoint import load_checkpoint, read_state_dict, save_atomic, save_checkpoint
+from alfredfc.checkpoint import read_state_dict, resume, save_atomic, save_checkpoint
 from alfredfc.dataset.io import write_bytes_atomic, write_text_atomic
 from alfredfc.errors import TrainError
-from alfredfc.export.layout import is_export
 from alfredfc.model.config import ModelConfig
 from alfredfc.model.models import build_model, count_parameters
 from alfredfc.model.objective import compute_outputs
-from alfredfc.rank import rank_split
 from alfredfc.torchrun import Ranks
 from alfredfc.training.data import collate, open_split
 from alfredfc.training.distributed import init_torchrun, mean_over_ranks, rank_slice
-from alfredfc.training.predict import autocast, evaluate, make_tokenize
+from alfredfc.training.predict import autocast, evaluate, evaluate_split, make_tokenize
 from alfredfc.training.results import summarise
 from alfredfc.training.runs import TrainConfig, prepare_seed_dir
 
@@ -102,9 +101,34 @@ class TrainingObjective(nn.Module):
         return compute_outputs(self.model, batch, self.lambda_targ, self.lambda_dest)
 
 
+@dataclass
+class _SeedRun:
+    """What one seed's training holds between its phases; ``step`` and ``history`` grow as it trains."""
+
+    config: TrainConfig
+    seed_dir: Path
+    device: torch.device
+    ranks: Ranks
+    model_config: ModelConfig
+    tokenizer: object
+    model: nn.Module
+    optimizer: torch.optim.Optimizer
+    step: int
+    history: list[dict]
+
+
 def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks: Ranks = Ranks()) -> dict | None:
     """Train one seed; returns its metrics (None on ranks other than 0, which write nothing)."""
-    train_cfg = config.recipe.train
+    run = _start_seed(config, seed_dir, device, ranks)
+    _train_steps(run)
+    if ranks.rank != 0:
+        return None
+    return _finish_seed(run)
+
+
+def _start_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks: Ranks) -> _SeedRun:
+    """The seed's files (rank 0 writes config.json and vocab.txt first), the seeded model and optimiser, and the
+    resume from ``last.pt`` where there is one."""
     if ranks.rank == 0:
         seed_dir.mkdir(parents=True, exist_ok=True)
         stored, tokenizer = prepare_seed_dir(config, seed_dir)
@@ -115,89 +139,100 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
     model_config = ModelConfig.from_dict(stored["model"])
     torch.manual_seed(config.seed)
     model = build_model(model_config).to(device)
-    parameters = count_parameters(model)
+    train_cfg = config.recipe.train
     optimizer = torch.optim.Adam(model.parameters(), lr=train_cfg.lr, betas=(train_cfg.beta1, train_cfg.beta2))
-    K = model_config.context_regions
+    run = _SeedRun(config, seed_dir, device, ranks, model_config, tokenizer, model, optimizer, 0, [])
+    state = resume(seed_dir / "last.pt", model, optimizer, TrainError, "rng")
+    if state is not None:
+        run.step, run.history = int(state["step"]), list(state["history"])
+    print(
+        f"{config.kind} seed {config.seed}: {count_parameters(model):,} trainable parameters, starting at step "
+        f"{run.step}",
+        file=sys.stderr,
+    )
+    return run
+
+
+def _train_steps(run: _SeedRun) -> None:
+    """The step loop from ``run.step``: one batch a step, the validation, best.pt and last.pt every eval_every."""
+    config, train_cfg, ranks = run.config, run.config.recipe.train, run.ranks
+    K = run.model_config.context_regions
     train_set = open_split(config.data, "train", K)
     if config.shuffle_labels:
         train_set = ShuffledLabels(train_set, config.seed)
     val_set = open_split(config.data, "val", K)
-    step, history = 0, []
-    last_path = seed_dir / "last.pt"
-    state = load_checkpoint(last_path, model, optimizer, TrainError)
-    if state is not None:
-        torch.set_rng_state(state["rng"])
-        step, history = int(state["step"]), list(state["history"])
-    tokenize = make_tokenize(tokenizer)
-    print(
-        f"{config.kind} seed {config.seed}: {parameters:,} trainable parameters, starting at step {step}",
-        file=sys.stderr,
-    )
-    objective = TrainingObjective(model, train_cfg.lambda_targ, train_cfg.lambda_dest)
+    tokenize = make_tokenize(run.tokenizer)
+    objective = TrainingObjective(run.model, train_cfg.lambda_targ, train_cfg.lambda_dest)
     if ranks.world > 1:
-        objective = nn.parallel.DistributedDataParallel(
-            objective, device_ids=[device.index] if device.type == "cuda" else None
-        )
+        device_ids = [run.device.index] if run.device.type == "cuda" else None
+        objective = nn.parallel.DistributedDataParallel(objective, device_ids=device_ids)
     losses = []
     bar = tqdm(
         total=train_cfg.steps,
-        initial=step,
+        initial=run.step,
         desc=f"{config.kind} seed {config.seed}",
         disable=None if ranks.rank == 0 else True,
     )
-    while step < train_cfg.steps:
-        model.train()
-        indices = batch_indices(step, train_cfg.batch_size, len(train_set), config.seed)
-        items = [train_set[i] for i in rank_slice(indices, ranks)]
-        batch = collate(items, tokenize).to(device)
-        with autocast(device):
+    while run.step < train_cfg.steps:
+        run.model.train()
+        indices = batch_indices(run.step, train_cfg.batch_size, len(train_set), config.seed)
+        batch = collate([train_set[i] for i in rank_slice(indices, ranks)], tokenize).to(run.device)
+        with autocast(run.device):
             outputs = objective(batch)
-        optimizer.zero_grad(set_to_none=True)
+        run.optimizer.zero_grad(set_to_none=True)
         outputs.loss.backward()
-        optimizer.step()
+        run.optimizer.step()
         losses.append(float(outputs.loss.detach()))
-        step += 1
+        run.step += 1
         bar.update(1)
-        if step % train_cfg.eval_every == 0 or step == train_cfg.steps:
-            val = evaluate(model, val_set, tokenizer, device, train_cfg.eval_batch_size)
-            best = max((h["val_accuracy"] for h in history), default=-1.0)
-            history.append(
-                {
-                    "step": step,
-                    "train_loss": mean_over_ranks(sum(losses) / max(len(losses), 1), ranks),
-                    "val_loss": val["loss"],
-                    "val_accuracy": val["accuracy"],
-                }
-            )
+        if run.step % train_cfg.eval_every == 0 or run.step == train_cfg.steps:
+            val_accuracy = _validate(run, val_set, mean_over_ranks(sum(losses) / max(len(losses), 1), ranks))
             losses = []
-            if ranks.rank == 0 and val["accuracy"] > best:
-                save_atomic(model.state_dict(), seed_dir / "best.pt")
-            if ranks.rank == 0:
-                save_checkpoint(last_path, model, optimizer, step, rng=torch.get_rng_state(), history=history)
-            bar.set_postfix(val_acc=f"{val['accuracy']:.3f}")
+            bar.set_postfix(val_acc=f"{val_accuracy:.3f}")
     bar.close()
-    if ranks.rank != 0:
-        return None
+
+
+def _validate(run: _SeedRun, val_set, train_loss: float) -> float:
+    """Score the validation split, append to the history, save best.pt (a new best) and last.pt (rank 0)."""
+    val = evaluate(run.model, val_set, run.tokenizer, run.device, run.config.recipe.train.eval_batch_size)
+    best = max((h["val_accuracy"] for h in run.history), default=-1.0)
+    run.history.append(
+        {"step": run.step, "train_loss": train_loss, "val_loss": val["loss"], "val_accuracy": val["accuracy"]}
+    )
+    if run.ranks.rank == 0 and val["accuracy"] > best:
+        save_atomic(run.model.state_dict(), run.seed_dir / "best.pt")
+    if run.ranks.rank == 0:
+        save_checkpoint(
+            run.seed_dir / "last.pt", run.model, run.optimizer, run.step, rng=torch.get_rng_state(), history=run.history
+        )
+    return val["accuracy"]
+
+
+def _finish_seed(run: _SeedRun) -> dict:
+    """The best checkpoint on the test split (``evaluate_split``), metrics.json and curve.png."""
+    config, history = run.config, run.history
     best_entry = max(history, key=lambda h: h["val_accuracy"])  # first of equal maxima = the saved best.pt
-    model.load_state_dict(read_state_dict(seed_dir / "best.pt", TrainError))
-    test = evaluate(model, open_split(config.data, "test", K), tokenizer, device, train_cfg.eval_batch_size)
-    ranking = None if is_export(config.data) else rank_split(model, tokenizer, config.data, "test", device)
+    run.model.load_state_dict(read_state_dict(run.seed_dir / "best.pt", TrainError))
+    test = evaluate_split(
+        run.model, run.tokenizer, config.data, "test", run.device, config.recipe.train.eval_batch_size
+    )
+    summary = test.summary
     metrics = {
         "model": config.kind,
         "seed": config.seed,
         "shuffle_labels": config.shuffle_labels,
-        "parameters": parameters,
+        "parameters": count_parameters(run.model),
         "best_step": best_entry["step"],
         "val_accuracy": best_entry["val_accuracy"],
-        "test_accuracy": test["accuracy"],
-        "test_samples": test["samples"],
-        "test_confusion": test["confusion"],
-        "test_per_task_type": test["per_task_type"],
-        "test_ranking": ranking,
+        "test_accuracy": summary["accuracy"],
+        "test_samples": summary["samples"],
+        "test_confusion": summary["confusion"],
+        "test_per_task_type": summary["per_task_type"],
+        "test_ranking": test.ranking,
         "history": history,
     }
-    write_text_atomic(seed_dir / "metrics.json", json.dumps(metrics, indent=1))
-    write_curve(history, seed_dir / "curve.png")
+    write_text_atomic(run.seed_dir / "metrics.json", json.dumps(metrics, indent=1))
+    write_curve(history, run.seed_dir / "curve.png")
     return metrics
 
 

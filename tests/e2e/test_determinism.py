@@ -1,5 +1,5 @@
 """Determinism: the same inputs and seed give the same bytes whatever ``--workers`` says (run-to-run identity and
-another seed giving other splits are held by tests/test_build.py)."""
+another seed giving other splits are held by tests/e2e/test_build.py)."""
 
 from __future__ import annotations
 

@@ -6,10 +6,11 @@ import ast
 from pathlib import Path
 
 import pytest
+from helpers import REPO
 
 from alfredfc.dataset.io import link_atomic, write_bytes_atomic, write_text_atomic
 
-PACKAGE = Path(__file__).resolve().parents[1] / "alfredfc"
+PACKAGE = REPO / "alfredfc"
 WRITERS = PACKAGE / "dataset" / "io.py"
 # what is written a piece at a time, and how it stays whole (the io module's docstring says why)
 ALLOWED = {

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SHARED, needs_shared
+from helpers import SHARED, VENDORED_JSON, needs_shared
 
 from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
@@ -16,7 +16,7 @@ from alfredfc.paths import MANIFESTS_DIR
 
 REAL_ROOT = SHARED / "alfred" / "json_2.1.0"
 needs_real = needs_shared("alfred/json_2.1.0")
-VENDORED_ROOT = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"  # real, on every machine
+VENDORED_ROOT = VENDORED_JSON  # real, on every machine
 SHIPPED_MANIFEST = MANIFESTS_DIR / "alfred-json_2.1.0-placements.jsonl"
 # the whole askforalfred/alfred data/json_2.1.0 (commit f91f4c0c) when a developer has it (../shared has a part)
 ALL_ROOT = Path(os.environ.get("ALFREDFC_ALFRED_ALL", "/nonexistent"))

@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SHARED, shared_marks
+from helpers import SHARED, VENDORED_JSON, shared_marks
 
 from alfredfc.alfred.frames import frame_file_name, frame_path, load_frame
 from alfredfc.alfred.pairs import find_placements
@@ -25,7 +25,7 @@ from alfredfc.errors import AlfredRootError, EpisodeError
 
 REAL_ROOT = SHARED / "alfred" / "json_2.1.0"
 # real files on every machine: 6 pick_and_place_simple trajectories, one per rule case (tests/fixtures/alfred-json)
-VENDORED_ROOT = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
+VENDORED_ROOT = VENDORED_JSON
 # (root, pick_and_place_simple trajectories, of which without a pair)
 REAL_ROOTS = [
     pytest.param(VENDORED_ROOT, 6, 1, id="vendored"),

@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SYNTH_SEED, build_args
+from helpers import REPO, SYNTH_SEED, build_args
 
 from alfredfc.alfred.types import ALL_SPLITS
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
@@ -28,7 +28,6 @@ from alfredfc.dataset.io import file_checksums, read_jsonl, sha256_file, write_j
 from alfredfc.names import is_utf8, printable
 from alfredfc.stages.outdir import output_lock
 
-REPO = Path(__file__).resolve().parents[1]
 FAULT_EPISODES = 64  # one fault per episode, 7 kept usable
 
 # every usable pair gives samples (none trimmed away), so that rejects.jsonl holds exactly the planted faults

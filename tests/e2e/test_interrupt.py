@@ -23,8 +23,8 @@ import pytest
 
 from alfredfc.cli import main
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+TESTS = Path(__file__).resolve().parents[1]  # helpers.py, for the killed build this file runs as a script
+sys.path.insert(0, str(TESTS))
 from helpers import build_args
 
 LIMIT = ("--limit", "3")

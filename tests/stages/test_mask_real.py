@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SHARED, needs_shared
+from helpers import FIXTURES, SHARED, needs_shared
 
 from alfredfc.cli import main
 from alfredfc.dataset.io import read_jsonl
@@ -23,7 +23,7 @@ from alfredfc.paths import DEFAULT_RECIPE, RECIPES_DIR
 from alfredfc.recipe import load_recipe
 from alfredfc.recipe.build import BuildRecipe
 
-FIXTURE = Path(__file__).resolve().parent / "fixtures" / "alfred-real-frames"
+FIXTURE = FIXTURES / "alfred-real-frames"
 SHARED_REAL = SHARED / "alfred-real-pixels"
 TASK_TYPES = '["pick_two_obj_and_place","pick_heat_then_place_in_recep","pick_clean_then_place_in_recep"]'
 MARGIN = 0.05

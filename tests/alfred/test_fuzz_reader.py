@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from helpers import VENDORED_JSON
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,7 @@ from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.io import to_json
 from alfredfc.names import is_utf8, printable
 
-VENDORED = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
+VENDORED = VENDORED_JSON
 ORIGINALS = sorted(p for p in VENDORED.glob("*/*/*/traj_data.json"))
 
 ODD_TEXT = st.one_of(

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SHARED, needs_shared
+from helpers import REPO, SHARED, VENDORED_JSON, needs_shared
 
 from alfredfc.cli import main
 
@@ -171,7 +171,7 @@ def test_placements_of_every_real_trajectory(tmp_path):
 
 def test_placements_of_the_vendored_real_files(tmp_path):
     """On every machine: one real file per case (tests/fixtures/alfred-json/README.md)."""
-    vendored = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
+    vendored = VENDORED_JSON
     placements, rejects = check_root(vendored, tmp_path)
     assert per_type(placements) == {
         "pick_and_place_simple": 5,
@@ -214,7 +214,7 @@ def test_alfred_fc_plus_builds_the_real_trials_keyed_by_placement(tmp_path, caps
                 "--out",
                 str(out),
                 "--recipe",
-                str(Path(__file__).resolve().parents[1] / "recipes" / "demo.toml"),
+                str(REPO / "recipes" / "demo.toml"),
                 "--set",
                 f"source.task_types={six}",
                 "--threads",

@@ -3,15 +3,14 @@ users read, and the line reader's refusals, each naming the file and line."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
+from helpers import REPO
 
 from alfredfc.dataset.format import MANIFEST, MANIFEST_KEYS, PAIR_FIELDS, PAIRS, REGIONS, REJECTS, SAMPLE_FIELDS, SPLITS
 from alfredfc.dataset.io import read_jsonl
 from alfredfc.errors import DatasetError
 
-FORMAT_PAGE = Path(__file__).resolve().parents[1] / "docs" / "format.md"
+FORMAT_PAGE = REPO / "docs" / "format.md"
 
 
 def _table_row(path: str) -> str:

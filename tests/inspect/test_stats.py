@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import VENDORED_JSON
 
 from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
@@ -110,7 +111,7 @@ def test_alfred_root_counts_the_goal_instructions_of_episodes_with_a_pair(shared
 
 def test_alfred_root_stats_per_task_type(capsys):
     """The vendored real files: one pick-two episode gives two pairs, its instructions counted for each."""
-    vendored = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"
+    vendored = VENDORED_JSON
     six = ",".join(PLACEMENT_TASK_TYPES)
     stats = _stats_json(["stats", "--alfred-root", str(vendored), "--task-types", six], capsys)
     per_type = {t: s["image_pairs"] for t, s in stats["task_types"].items()}
