@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import json
 from collections import Counter
-from pathlib import Path
 
 import pytest
-from helpers import SHARED, needs_shared
+from helpers import SHARED, VENDORED_JSON, needs_shared
 
 from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
@@ -17,7 +16,6 @@ from alfredfc.inspect.coverage import CoverageRow, coverage, scan_pair_types
 from alfredfc.recipe.classes import described_class_names, save_class_names
 from alfredfc.recipe.published import CLASS_PRESETS, COCO_CLASSES, named_types
 
-VENDORED = Path(__file__).resolve().parent / "fixtures" / "alfred-json" / "json_2.1.0"  # real files, on every machine
 SIX = ",".join(PLACEMENT_TASK_TYPES)
 PAIRS = [
     ("pick_and_place_simple", "train", "Mug", "Cabinet"),
@@ -47,7 +45,7 @@ def test_coverage_counts_the_pairs_whose_types_the_classes_name():
 
 
 def scan_coverage(capsys, *args) -> dict:
-    assert main(["scan", "--json", "--alfred-root", str(VENDORED), "--task-types", SIX, *args]) == 0
+    assert main(["scan", "--json", "--alfred-root", str(VENDORED_JSON), "--task-types", SIX, *args]) == 0
     return json.loads(capsys.readouterr().out)["coverage"]
 
 
@@ -68,10 +66,10 @@ def test_scan_and_stats_show_the_coverage_of_the_recipes_classes(tmp_path, capsy
     save_class_names(names, ["__background__", "SoapBottle", "Toilet"])
     mine = scan_coverage(capsys, "--detector-classes", str(names))
     assert mine["classes"] == str(names) and mine["task_types"]["all"]["both"] == 1  # SoapBottle -> Toilet
-    assert main(["scan", "--alfred-root", str(VENDORED), "--detector-classes", str(tmp_path / "none.txt")]) == 1
+    assert main(["scan", "--alfred-root", str(VENDORED_JSON), "--detector-classes", str(tmp_path / "none.txt")]) == 1
     assert "none.txt: class-names file not found" in capsys.readouterr().err
 
-    assert main(["stats", "--alfred-root", str(VENDORED), "--detector-classes", "alfworld-receptacles"]) == 0
+    assert main(["stats", "--alfred-root", str(VENDORED_JSON), "--detector-classes", "alfworld-receptacles"]) == 0
     text = capsys.readouterr().out
     assert "detector classes alfworld-receptacles" in text and "target types it cannot name (pairs): " in text
     assert "destination types it cannot name (pairs): none" in text

@@ -21,7 +21,8 @@ from alfredfc.dataset.format import load_contents
 from alfredfc.inspect.coverage import coverage
 from alfredfc.inspect.stats import dataset_stats
 from alfredfc.recipe.published import COCO_CLASSES
-from alfredfc.report import PAPER_TEXT, SECTIONS
+from alfredfc.report.markup import SECTIONS
+from alfredfc.report.sections import PAPER_TEXT
 
 # what a crowd worker (or an attacker) may type: a script, an event handler, markup, entities
 PLANTED = (
