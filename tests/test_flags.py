@@ -35,9 +35,9 @@ PLAIN_FLAGS = [
         "argument --shard-index: must be at least 0",
     ),
     (["build", "--alfred-root", "R", "--out", "OUT", "--limit", "1.5"], "argument --limit: '1.5' is not an integer"),
-    (["demo", "--out", "OUT", "--episodes", "0"], "argument --episodes: must be at least 1, got 0"),
+    (["demo", "--out", "OUT", "--episodes", "0"], "argument --episodes: must be at least 1 and at most 100000, got 0"),
     (["demo", "--out", "OUT", "--synth-seed", "-1"], f"argument --synth-seed: {SEED_RANGE}, got -1"),
-    (["synth", "--out", "OUT", "--episodes", "-3"], "argument --episodes: must be at least 1, got -3"),
+    (["synth", "--out", "OUT", "--episodes", "-3"], "argument --episodes: must be at least 1 and at most 100000"),
     (["synth", "--out", "OUT", "--episodes", "2", "--seed", str(2**32)], f"argument --seed: {SEED_RANGE}"),
     (
         ["detector", "train", "--alfred-root", "R", "--out", "OUT", "--threads", "0"],
@@ -65,7 +65,7 @@ PLAIN_FLAGS = [
     (["rank", "RUN", "--data", "D", "--pair-index", "-1"], "argument --pair-index: must be at least 0"),
     (["evaluate", "RUN", "--max-drawn", "-1"], "argument --max-drawn: must be at least 0"),
     (["evaluate", "RUN", "--tiny-area", "-1"], "argument --tiny-area: must be at least 0 and at most 90000"),
-    (["report", "D", "--gallery", "0"], "argument --gallery: must be at least 1, got 0"),
+    (["report", "D", "--gallery", "0"], "argument --gallery: must be at least 1 and at most 100, got 0"),
     (["report", "D", "--seed", str(2**32)], f"argument --seed: {SEED_RANGE}"),
 ]
 
@@ -91,10 +91,10 @@ RECIPE_FLAGS = [
     (["demo", "--out", "OUT", "--seed", str(2**64)], f"--seed {2**64}: {SEED_RANGE}"),
     (
         ["detector", "train", "--alfred-root", "R", "--out", "OUT", "--iterations", "0"],
-        "--iterations 0: must be at least 1 (recipe key train.iterations)",
+        "--iterations 0: must be at least 1 and at most 10000000 (recipe key train.iterations)",
     ),
     (["detector", "train", "--alfred-root", "R", "--out", "OUT", "--seed", "-1"], f"--seed -1: {SEED_RANGE}"),
-    (["train", "D", "--run-dir", "OUT", "--steps", "-1"], "--steps -1: must be at least 1 (recipe key train.steps)"),
+    (["train", "D", "--run-dir", "OUT", "--steps", "-1"], "--steps -1: must be at least 1 and at most 10000000 ("),
     (["train", "D", "--run-dir", "OUT", "--lr=-1e-4"], "--lr -0.0001: must be above 0 (recipe key train.lr)"),
     (["train", "D", "--run-dir", "OUT", "--dropout", "2"], "--dropout 2: must be at least 0 and at most 1"),
     (["train", "D", "--run-dir", "OUT", "--eval-every", "0"], "--eval-every 0: must be at least 1"),

@@ -92,7 +92,7 @@ def test_a_wrong_type_is_an_error_and_a_value_is_kept_as_given():
 def test_each_section_checks_its_own_values():
     with pytest.raises(RecipeError, match=r"\[mask\]: mask.uncertain must be one of \('reject', 'keep'\), got 'drop'"):
         parse_section(BuildRecipe, {"mask": {"uncertain": "drop"}}, "r.toml")
-    with pytest.raises(RecipeError, match=r"mask.min_confidence must be a number in \[0, 1\], got 1.5"):
+    with pytest.raises(RecipeError, match=r"\[mask\]: min_confidence must be at least 0 and at most 1, got 1.5"):
         parse_section(BuildRecipe, {"mask": {"min_confidence": 1.5}}, "r.toml")
     with pytest.raises(RecipeError, match=r"\[regions\]: regions.source must be one of"):
         parse_section(BuildRecipe, {"regions": {"source": "yolo"}}, "r.toml")

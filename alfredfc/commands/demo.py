@@ -12,7 +12,7 @@ from pathlib import Path
 
 from alfredfc.commands.build import add_build_options, run_build
 from alfredfc.paths import RECIPES_DIR
-from alfredfc.recipe.flags import COUNT, SEED
+from alfredfc.recipe.flags import SEED, bounded
 
 DETECTOR_SEED_OFFSET = 1000  # the detector's root never shares a seed (or an episode) with the demo's root
 # The build's inference settings for the demo detector: on the unseen demo root (48 pairs) they found the
@@ -23,7 +23,7 @@ TRAINED_DETECTOR_BUILD = ("detector.score_threshold=0.01", "detector.rpn_post_nm
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo-out"), help="folder for the root and the dataset")
-    parser.add_argument("--episodes", type=COUNT, default=48, help="synthetic episodes to generate")
+    parser.add_argument("--episodes", type=bounded("episodes"), default=48, help="synthetic episodes to generate")
     parser.add_argument("--synth-seed", type=SEED, default=0, help="seed of the synthetic root")
     parser.add_argument(
         "--trained-detector",

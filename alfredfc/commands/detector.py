@@ -10,7 +10,7 @@ from pathlib import Path
 from alfredfc.alfred.types import TRAIN_VALID_SPLITS
 from alfredfc.paths import RECIPES_DIR
 from alfredfc.recipe.detector import BACKBONES
-from alfredfc.recipe.flags import COUNT, THREADS, RecipeFlag, add_recipe_arguments, number
+from alfredfc.recipe.flags import THREADS, RecipeFlag, add_recipe_arguments, bounded
 
 TRAIN_RECIPE = RECIPES_DIR / "detector.toml"
 TRAIN_FLAGS = (
@@ -47,8 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     evaluate.add_argument("--classes", type=Path, help="class names (default: beside the weights)")
     evaluate.add_argument("--splits", nargs="+", default=list(TRAIN_VALID_SPLITS))
     evaluate.add_argument("--backbone", choices=BACKBONES, help="default: from recipe.json beside the weights")
-    evaluate.add_argument("--frame-stride", type=COUNT, default=5, help="COCO frames: every Nth replayed frame")
-    evaluate.add_argument("--positive-iou", type=number(above=0, high=1), default=0.7)
+    evaluate.add_argument(
+        "--frame-stride", type=bounded("stride"), default=5, help="COCO frames: every Nth replayed frame"
+    )
+    evaluate.add_argument("--positive-iou", type=bounded("iou_threshold", float), default=0.7)
     evaluate.add_argument("--device", help="cpu or cuda")
     evaluate.add_argument("--threads", type=THREADS)
     evaluate.add_argument("--json", type=Path, help="also write the figures to this JSON file")

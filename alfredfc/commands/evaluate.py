@@ -10,7 +10,7 @@ from pathlib import Path
 
 from alfredfc.dataset.format import SPLITS
 from alfredfc.recipe import DEVICES
-from alfredfc.recipe.flags import INDEX, number
+from alfredfc.recipe.flags import bounded
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,11 +27,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--tiny-area",
-        type=number(0, 300 * 300),
+        type=bounded("frame_area", float),
         default=None,
         help="--errors: the TR rule's box area in pixels (default 32 x 32)",
     )
-    parser.add_argument("--max-drawn", type=INDEX, default=24, help="--errors: samples drawn in the grid")
+    parser.add_argument("--max-drawn", type=bounded("drawn"), default=24, help="--errors: samples drawn in the grid")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from alfredfc.recipe.flags import COUNT
+from alfredfc.recipe.flags import bounded
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,16 +14,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--to", type=Path, required=True, metavar="DIR", help="the export folder (new or empty)")
     parser.add_argument(
         "--context-regions",
-        type=COUNT,
+        type=bounded("context_regions"),
         default=None,
         metavar="K",
         help="context regions per frame in each row (default: model.context_regions of the "
         "training recipe, recipes/shefu.toml)",
     )
-    parser.add_argument("--shard-rows", type=COUNT, default=2000, help="rows per Parquet file (default: %(default)s)")
+    parser.add_argument(
+        "--shard-rows", type=bounded("shard_rows"), default=2000, help="rows per Parquet file (default: %(default)s)"
+    )
     parser.add_argument(
         "--row-group-rows",
-        type=COUNT,
+        type=bounded("row_group_rows"),
         default=64,
         help="rows per Parquet row group, the rows held in memory at once (default: %(default)s)",
     )

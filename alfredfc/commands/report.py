@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from alfredfc.recipe.flags import COUNT, SEED
+from alfredfc.recipe.flags import SEED, bounded
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--gallery",
-        type=COUNT,
+        type=bounded("gallery"),
         default=1,
         metavar="N",
         help="gallery samples of each kind per split (default: %(default)s)",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from alfredfc.dataset.format import SPLITS
 from alfredfc.dataset.kinds import SAMPLE_KINDS
-from alfredfc.recipe.flags import COUNT, SEED
+from alfredfc.recipe.flags import SEED, bounded
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE.png",
         help="where to write the PNG (default: <sample_id>.png or grid.png here)",
     )
-    parser.add_argument("--grid", type=COUNT, metavar="N", help="a contact sheet of N random samples instead")
+    parser.add_argument("--grid", type=bounded("grid"), metavar="N", help="a contact sheet of N random samples instead")
     parser.add_argument("--split", choices=SPLITS, help="--grid: only this split")
     parser.add_argument(
         "--kind", choices=tuple(SAMPLE_KINDS), help="--grid: only this negative kind (none = positives)"

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from alfredfc.recipe.flags import COUNT, SEED
+from alfredfc.recipe.flags import SEED, bounded
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder to write the root into")
-    parser.add_argument("--episodes", type=COUNT, required=True, help="number of episodes")
+    parser.add_argument("--episodes", type=bounded("episodes"), required=True, help="number of episodes")
     parser.add_argument("--seed", type=SEED, default=0, help="random seed; the same seed writes the same bytes")
     parser.add_argument(
         "--replay-masks",

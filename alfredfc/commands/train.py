@@ -14,8 +14,9 @@ from pathlib import Path
 from alfredfc.errors import RecipeError
 from alfredfc.model.kinds import MODEL_KINDS
 from alfredfc.paths import DEFAULT_TRAIN_RECIPE
-from alfredfc.recipe import DEVICES, SEED_MAX, parse_value
-from alfredfc.recipe.flags import COUNT, SEED, THREADS, RecipeFlag, add_recipe_arguments
+from alfredfc.recipe import DEVICES, parse_value
+from alfredfc.recipe.bounds import SEED_MAX
+from alfredfc.recipe.flags import SEED, THREADS, RecipeFlag, add_recipe_arguments, bounded
 
 PAPER_SEEDS = 5  # "the mean and standard deviation of the accuracy over five experimental runs"
 
@@ -50,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=SEED, default=0, help="first seed")
     parser.add_argument(
         "--seeds",
-        type=COUNT,
+        type=bounded("seeds"),
         default=PAPER_SEEDS,
         help=f"number of seeds (seed, seed+1, ...); default {PAPER_SEEDS}, the paper's five runs; "
         "--seeds 1 for a quick look",

@@ -53,16 +53,16 @@ class ModelConfig:
     """
 
     kind: str = "shefu"
-    vocab_size: int = ranged(30522, 1)
-    max_tokens: int = ranged(40, 2)  # D_l: instruction tokens incl. [CLS] and [SEP]; longer ones are truncated
-    hidden: int = ranged(768, 1)  # width of the first layer
-    layers: int = ranged(2, 1)  # L
-    heads: int = ranged(12, 1)  # A^(1)
-    ffn_ratio: int = ranged(4, 1)
-    dropout: float = ranged(0.1, 0, 1)
+    vocab_size: int = ranged(30522, "vocabulary")
+    max_tokens: int = ranged(40, "tokens")  # D_l: instruction tokens incl. [CLS] and [SEP]; longer ones are truncated
+    hidden: int = ranged(768, "width")  # width of the first layer
+    layers: int = ranged(2, "layers")  # L
+    heads: int = ranged(12, "heads")  # A^(1)
+    ffn_ratio: int = ranged(4, "ffn_ratio")
+    dropout: float = ranged(0.1, "fraction")
     region_dim: int = 1024  # fc6 feature size
     geometry_dim: int = 7
-    context_regions: int = ranged(16, 1)  # K: detected regions per frame given as context
+    context_regions: int = ranged(16, "context_regions")  # K: detected regions per frame given as context
     # "active": the context is the active candidate's own frame (target frame in target mode, destination frame in
     # destination mode); "both": K regions of each frame in both modes. The tdu baseline always sees both frames.
     context: str = "active"

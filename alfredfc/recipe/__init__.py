@@ -18,7 +18,6 @@ can be overridden, so a typo is an error, not a silent no-op.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import typing
 from collections.abc import Mapping, Sequence
@@ -30,50 +29,22 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from alfredfc.errors import RecipeError
+from alfredfc.recipe.bounds import BOUNDS, Range
 
 DEVICES = ("cpu", "cuda")  # the device types a command's --device and a recipe's device keys name
-SEED_MAX = 2**32 - 1  # a seed every generator takes (numpy, torch, Python's random): 0..2**32 - 1
 _RANGE = "alfredfc.range"  # the dataclass field metadata key of a numeric range
 
 
-@dataclasses.dataclass(frozen=True)
-class Range:
-    """What a numeric value may be: ``low``..``high`` inclusive, ``below`` exclusive, ``above`` exclusive (None: no
-    bound); a float must also be finite."""
-
-    low: float | None = None
-    high: float | None = None
-    above: float | None = None
-    below: float | None = None
-
-    def problem(self, value) -> str:
-        """'' when ``value`` is in range, else what it must be ("must be at least 1")."""
-        if isinstance(value, float) and not math.isfinite(value):
-            return "must be a finite number"
-        low = (
-            f"at least {self.low}" if self.low is not None else f"above {self.above}" if self.above is not None else ""
-        )
-        high = (
-            f"at most {self.high}" if self.high is not None else f"below {self.below}" if self.below is not None else ""
-        )
-        inside = (
-            (self.low is None or value >= self.low)
-            and (self.high is None or value <= self.high)
-            and (self.above is None or value > self.above)
-            and (self.below is None or value < self.below)
-        )
-        return "" if inside else "must be " + " and ".join(bound for bound in (low, high) if bound)
-
-
-def ranged(default, low=None, high=None, *, above=None, below=None):
-    """A numeric dataclass field that must lie in a ``Range``: ``parse_section`` checks it, so a recipe file, a
-    ``--set`` and a command's flag are refused alike, with one line naming the key (or the flag)."""
-    return dataclasses.field(default=default, metadata={_RANGE: Range(low, high, above, below)})
+def ranged(default, bound: str, **metadata):
+    """A numeric dataclass field that must lie in the range of the row ``bound`` of ``BOUNDS``: ``parse_section``
+    checks it, so a recipe file, a ``--set`` and a command's flag are refused alike, with one line naming the key
+    (or the flag), the value, the range and the row's reason."""
+    return dataclasses.field(default=default, metadata={_RANGE: BOUNDS[bound], **metadata})
 
 
 def seed_field(default: int = 0):
     """A seed: ``ranged`` 0..SEED_MAX."""
-    return ranged(default, 0, SEED_MAX)
+    return ranged(default, "seed")
 
 
 def key_range(kind: type, dotted: str) -> Range | None:
@@ -100,7 +71,8 @@ def parse_section(section_class: type, table: object, where: str):
             else ""
         )
         if problem:
-            raise RecipeError(f"{where}: {field.name} {problem}, got {values[field.name]!r}")
+            allowed = field.metadata[_RANGE]
+            raise RecipeError(f"{where}: {field.name} {problem}, got {values[field.name]!r}{allowed.reason()}")
     try:
         return section_class(**values)
     except (TypeError, ValueError) as error:

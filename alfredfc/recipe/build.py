@@ -35,7 +35,8 @@ class RegionsConfig:
     """``[regions]``: where the regions come from (the detector, or every object of the replay instance masks)."""
 
     source: str = "fasterrcnn_resnet50_fpn"  # one of REGION_SOURCES (alfredfc.region_sources)
-    oracle_min_area: int = ranged(16, 0)  # pixels an object needs to count as visible (oracle; pick-two referents)
+    # pixels an object needs to count as visible (oracle; pick-two referents)
+    oracle_min_area: int = ranged(16, "pixel_area")
 
     def __post_init__(self) -> None:
         check_choice("regions.source", self.source, tuple(REGION_SOURCES))
@@ -61,14 +62,12 @@ class MaskConfig:
     """The recipe's ``[mask]`` section: how the placed object is filled, and what an uncertain estimate becomes."""
 
     fill: str = "zeros"  # one of FILLS
-    min_confidence: float = 0.75  # an estimated mask below it is uncertain
+    min_confidence: float = ranged(0.75, "fraction")  # an estimated mask below it is uncertain
     uncertain: str = "reject"  # one of UNCERTAIN_POLICIES: reject the pair at stage mask, or keep it flagged
 
     def __post_init__(self) -> None:
         check_choice("mask.fill", self.fill, FILLS)
         check_choice("mask.uncertain", self.uncertain, UNCERTAIN_POLICIES)
-        if not 0 <= self.min_confidence <= 1:
-            raise ValueError(f"mask.min_confidence must be a number in [0, 1], got {self.min_confidence!r}")
 
 
 REGION_NEGATIVE_SIDES = ("both-candidates", "target", "destination", "either")
@@ -81,10 +80,11 @@ EARLIER_RULES = {"region_negative": "either", "instruction_partners": "disjoint-
 class SampleConfig:
     """The build recipe's ``[samples]`` section: how regions are labelled and samples drawn."""
 
-    positive_iou: float = 0.7
-    negative_iou: float = 0.3
-    max_positives_per_instruction: int = 4  # distinct positive region pairs one instruction may be used with
-    balance_ratio: float = 1.0  # negatives per positive
+    positive_iou: float = ranged(0.7, "fraction")
+    negative_iou: float = ranged(0.3, "fraction")
+    # distinct positive region pairs one instruction may be used with
+    max_positives_per_instruction: int = ranged(4, "positives_per_instruction")
+    balance_ratio: float = ranged(1.0, "balance")  # negatives per positive
     region_negative: str = "both-candidates"  # which candidates a region negative replaces (REGION_NEGATIVE_SIDES)
     instruction_partners: str = "disjoint-types"  # episodes a swapped instruction may come from
     negative_kinds: Mapping[str, float] = field(  # kind name -> proportion; equal by default
@@ -104,8 +104,6 @@ class SampleConfig:
             raise ValueError(
                 f"negative_kinds proportions must be >= 0 with a positive sum: {dict(self.negative_kinds)}"
             )
-        if self.max_positives_per_instruction < 1 or self.balance_ratio <= 0:
-            raise ValueError("max_positives_per_instruction must be >= 1 and balance_ratio > 0")
         if self.region_negative not in REGION_NEGATIVE_SIDES:
             raise ValueError(
                 f"region_negative {self.region_negative!r} is not one of {', '.join(REGION_NEGATIVE_SIDES)}"

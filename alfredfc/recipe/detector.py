@@ -21,9 +21,10 @@ AMP_PRECISIONS = {"cuda": "float16", "cpu": "bfloat16"}
 BACKENDS = ("torch", "onnxruntime-int8", "onnxruntime-f32", "openvino-int8", "openvino-bf16", "openvino-f32")
 
 
-def _fasterrcnn(option: str, default):
-    """A DetectorConfig field that is torchvision FasterRCNN's keyword ``option`` (``load_detector`` passes it on)."""
-    return field(default=default, metadata={"fasterrcnn": option})
+def _fasterrcnn(option: str, default, bound: str):
+    """A DetectorConfig field that is torchvision FasterRCNN's keyword ``option`` (``load_detector`` passes it on),
+    in the range of the row ``bound`` of the table of bounds."""
+    return ranged(default, bound, fasterrcnn=option)
 
 
 @dataclass(frozen=True)
@@ -33,19 +34,20 @@ class DetectorConfig:
     weights: Path | None = None
     classes: Path | None = None
     random_init: bool = False
-    min_size: int = _fasterrcnn("min_size", 800)
-    max_size: int = _fasterrcnn("max_size", 1333)
-    score_threshold: float = _fasterrcnn("box_score_thresh", 0.05)
-    nms_threshold: float = _fasterrcnn("box_nms_thresh", 0.5)
-    max_regions: int = _fasterrcnn("box_detections_per_img", 100)  # K per image
-    rpn_post_nms_top_n: int = _fasterrcnn("rpn_post_nms_top_n_test", 1000)
-    batch_size: int = 4
+    min_size: int = _fasterrcnn("min_size", 800, "detector_side")
+    max_size: int = _fasterrcnn("max_size", 1333, "detector_side")
+    score_threshold: float = _fasterrcnn("box_score_thresh", 0.05, "fraction")
+    nms_threshold: float = _fasterrcnn("box_nms_thresh", 0.5, "fraction")
+    max_regions: int = _fasterrcnn("box_detections_per_img", 100, "regions_per_frame")  # K per image
+    rpn_post_nms_top_n: int = _fasterrcnn("rpn_post_nms_top_n_test", 1000, "proposals")
+    batch_size: int = ranged(4, "detector_batch")
     device: str = "cpu"
     seed: int = seed_field()  # used by random_init only
     backbone: str = "resnet50"  # one of BACKBONES; must match the weights
     amp: bool = False  # autocast of the backbone + FPN: float16 on cuda, bfloat16 on cpu
     backend: str = "torch"  # one of BACKENDS
-    calibration_frames: int = 32  # int8 backends: frames of the root being built that set the activation ranges
+    # int8 backends: frames of the root being built that set the activation ranges
+    calibration_frames: int = ranged(32, "calibration_frames")
 
     def __post_init__(self):
         if self.backend not in BACKENDS:
@@ -88,25 +90,25 @@ class DetectionDataConfig:
 
     alfred_splits: tuple[str, ...] = ("train",)
     task_types: tuple[str, ...] = TASK_TYPES
-    frame_stride: int = ranged(5, 1)  # every Nth frame of each replayed episode, plus the pair's two frames
-    min_area: int = ranged(16, 0)  # visible pixels an object needs to get a box
+    frame_stride: int = ranged(5, "stride")  # every Nth frame of each replayed episode, plus the pair's two frames
+    min_area: int = ranged(16, "pixel_area")  # visible pixels an object needs to get a box
 
 
 @dataclass(frozen=True)
 class DetectorTrainConfig:
     """``[train]``: the optimisation."""
 
-    iterations: int = ranged(20000, 1)
-    batch_size: int = ranged(4, 1)  # frames per step
+    iterations: int = ranged(20000, "steps")
+    batch_size: int = ranged(4, "detector_batch")  # frames per step
     optimizer: str = "sgd"  # one of OPTIMIZERS
-    learning_rate: float = ranged(0.01, above=0)
-    momentum: float = ranged(0.9, 0, below=1)  # sgd only
-    weight_decay: float = ranged(0.0001, 0)
-    warmup_iterations: int = ranged(500, 0)
+    learning_rate: float = ranged(0.01, "rate")
+    momentum: float = ranged(0.9, "momentum")  # sgd only
+    weight_decay: float = ranged(0.0001, "weight")
+    warmup_iterations: int = ranged(500, "warmup")
     horizontal_flip: bool = True
-    box_batch_size_per_image: int = ranged(512, 1)
-    rpn_post_nms_top_n_train: int = ranged(2000, 1)
-    checkpoint_every: int = ranged(500, 1)
+    box_batch_size_per_image: int = ranged(512, "sampled_rois")
+    rpn_post_nms_top_n_train: int = ranged(2000, "proposals")
+    checkpoint_every: int = ranged(500, "interval")
     device: str = "cpu"
 
     def __post_init__(self) -> None:

@@ -1,8 +1,9 @@
 """The one way a command turns its flags into a recipe: ``--recipe FILE``, repeated ``--set section.key=value``, and
 a table of named flags, each overriding one recipe key (a flag wins over ``--set``); and the one way a numeric flag
-is range-checked: a recipe key's flag by its field's ``Range`` (``alfredfc.recipe.ranged``), any other numeric flag by
-its ``type`` here (``integer``, ``number``, ``SEED``, ``THREADS``...). Either refusal is one line naming the flag,
-before the command writes anything."""
+is range-checked: a recipe key's flag by its field's row of the table of bounds (``alfredfc.recipe.bounds``), any
+other numeric flag by its ``type`` here (``bounded("row")`` for a row of that table, ``SEED``, ``THREADS``,
+``COUNT``...). Either refusal is one line naming the flag, the value, the range and why, before the command does
+any work."""
 
 from __future__ import annotations
 
@@ -12,9 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from alfredfc.errors import RecipeError
-from alfredfc.recipe import SEED_MAX, Range, apply_overrides, key_range, load_recipe, parse_set_options
-
-MAX_THREADS = 1024  # torch and OpenMP take more, but no machine alfredfc runs on has them
+from alfredfc.recipe import Range, apply_overrides, key_range, load_recipe, parse_set_options
+from alfredfc.recipe.bounds import BOUNDS
 
 
 @dataclass(frozen=True)
@@ -58,22 +58,16 @@ def recipe_from_args(args: argparse.Namespace, kind: type, flags: Sequence[Recip
                 else ""
             )
             if problem:
-                raise RecipeError(f"{flag.flag} {value!r}: {problem} (recipe key {flag.key})")
+                raise RecipeError(f"{flag.flag} {value!r}: {problem} (recipe key {flag.key}){allowed.reason()}")
             overrides[flag.key] = value
     return apply_overrides(load_recipe(args.recipe, kind), overrides)
 
 
-def integer(low: int | None = None, high: int | None = None):
-    """An argparse ``type``: an integer within ``low..high`` (None: no bound); anything else is argparse's one-line
-    error naming the flag ("argument --threads: must be at least 1, got -1")."""
-    return _typed(int, "an integer", Range(low, high))
-
-
-def number(
-    low: float | None = None, high: float | None = None, *, above: float | None = None, below: float | None = None
-):
-    """An argparse ``type``: a finite number within the bounds, as ``integer``."""
-    return _typed(float, "a number", Range(low, high, above, below))
+def bounded(row: str, convert: type = int):
+    """An argparse ``type``: an integer (or ``convert``: float) in the range of the row ``row`` of ``BOUNDS``; anything
+    else is argparse's one-line error naming the flag, the range and the row's reason ("argument --threads: must be
+    at least 1 and at most 1024, got -1 (...)")."""
+    return _typed(convert, "an integer" if convert is int else "a number", BOUNDS[row])
 
 
 def _typed(convert, expected: str, allowed: Range):
@@ -84,13 +78,14 @@ def _typed(convert, expected: str, allowed: Range):
             raise argparse.ArgumentTypeError(f"{text!r} is not {expected}") from None
         problem = allowed.problem(value)
         if problem:
-            raise argparse.ArgumentTypeError(f"{problem}, got {text}")
+            raise argparse.ArgumentTypeError(f"{problem}, got {text}{allowed.reason()}")
         return value
 
+    parse.allowed = allowed  # what tests/test_bounds.py finds every numeric flag's range by
     return parse
 
 
-SEED = integer(0, SEED_MAX)
-THREADS = integer(1, MAX_THREADS)
-COUNT = integer(1)  # how many of something: at least one
-INDEX = integer(0)  # a position: 0 or more
+SEED = bounded("seed")
+THREADS = bounded("threads")
+COUNT = bounded("count")  # how many of something where more is harmless (a limit, shards): at least one
+INDEX = bounded("index")  # a position: 0 or more

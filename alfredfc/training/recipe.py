@@ -33,15 +33,15 @@ TrainModelConfig = subsection(
 class OptimisationConfig:
     """``[train]``: Adam and the schedule of steps and evaluations."""
 
-    steps: int = ranged(20000, 1)
-    eval_every: int = ranged(2000, 1)  # validation accuracy every N steps; test at the best one
-    batch_size: int = ranged(8, 1)
-    lr: float = ranged(8e-5, above=0)
-    beta1: float = ranged(0.9, 0, below=1)
-    beta2: float = ranged(0.999, 0, below=1)
-    lambda_targ: float = ranged(1.0, 0)
-    lambda_dest: float = ranged(1.0, 0)
-    eval_batch_size: int = ranged(64, 1)  # no effect on results
+    steps: int = ranged(20000, "steps")
+    eval_every: int = ranged(2000, "interval")  # validation accuracy every N steps; test at the best one
+    batch_size: int = ranged(8, "train_batch")
+    lr: float = ranged(8e-5, "rate")
+    beta1: float = ranged(0.9, "momentum")
+    beta2: float = ranged(0.999, "momentum")
+    lambda_targ: float = ranged(1.0, "weight")
+    lambda_dest: float = ranged(1.0, "weight")
+    eval_batch_size: int = ranged(64, "train_batch")  # no effect on results
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ class TokenizerConfig:
     """``[tokenizer]``: "bert-base-uncased" (the shipped vocabulary), "train-split" or a vocab.txt path."""
 
     vocab: str = "bert-base-uncased"
-    vocab_size: int = ranged(30522, 1)  # upper bound for a train-split vocabulary
+    vocab_size: int = ranged(30522, "vocabulary")  # upper bound for a train-split vocabulary
     lowercase: bool = True
 
 
