@@ -7,6 +7,8 @@ from __future__ import annotations
 import base64
 import dataclasses
 import html.parser
+import struct
+import zlib
 from pathlib import Path
 
 import cv2
@@ -316,3 +318,13 @@ def decode_data_uri(src: str) -> np.ndarray | None:
     header, _, data = src.partition(",")
     assert header in ("data:image/png;base64", "data:image/jpeg;base64"), src[:40]
     return cv2.imdecode(np.frombuffer(base64.b64decode(data), np.uint8), cv2.IMREAD_COLOR)
+
+
+def lying_image(data: bytes, width: int, height: int) -> bytes:
+    """The PNG or JPEG file ``data`` with its header (PNG's IHDR, its CRC mended; JPEG's baseline SOF0) claiming
+    ``width`` x ``height``, its pixel data unchanged: the few kilobytes of a damaged or hostile frame."""
+    if data.startswith(b"\x89PNG"):
+        header = data[12:16] + struct.pack(">II", width, height) + data[24:29]
+        return data[:12] + header + struct.pack(">I", zlib.crc32(header)) + data[33:]
+    sof = data.index(b"\xff\xc0")
+    return data[: sof + 5] + struct.pack(">HH", height, width) + data[sof + 9 :]

@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SYNTH_SEED, build_args
+from helpers import SYNTH_SEED, build_args, lying_image
 
 from alfredfc.alfred.types import ALL_SPLITS
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
@@ -111,11 +111,18 @@ def _colour_key_past_255(scan: EpisodeScan) -> None:
     _augmented(scan).write_text(json.dumps(data))
 
 
-def _as_png(path: Path, change) -> None:
-    """The frame ``path`` (.jpg) replaced by a .png of ``change(its pixels)`` (frames may be either)."""
+def _as_png(path: Path, change, claimed: tuple[int, int] | None = None) -> None:
+    """The frame ``path`` (.jpg) replaced by a .png of ``change(its pixels)`` (frames may be either), its header
+    claiming the size ``claimed`` where given."""
     image = change(cv2.imread(str(path)))
     path.unlink()
     assert cv2.imwrite(str(path.with_suffix(".png")), image)
+    if claimed:
+        _lying(path.with_suffix(".png"), *claimed)
+
+
+def _lying(path: Path, width: int, height: int) -> None:
+    path.write_bytes(lying_image(path.read_bytes(), width, height))
 
 
 def _with_alpha(value: int):
@@ -245,6 +252,20 @@ FAULTS = {
         lambda s: _edit_json(s, _last_ann("task_desc", " \ufeff\u00ad\u200b ")),
         "empty_instruction",
     ),
+    # round four (issue 33): a header that claims a size the file does not hold is refused before decoding
+    "jpeg_claiming_40000x30000": (
+        lambda s: _lying(_frame(s, s.pair.target_image_index), 40000, 30000),
+        "bad_frame_size",
+    ),
+    "png_claiming_40000x30000": (
+        lambda s: _as_png(_frame(s, s.pair.destination_image_index), lambda image: image, (40000, 30000)),
+        "bad_frame_size",
+    ),
+    "put_frame_claiming_30000x30000": (
+        lambda s: _lying(_frame(s, s.pair.put.first_image), 30000, 30000),
+        "bad_frame_size",
+    ),
+    "instance_mask_claiming_40000x30000": (lambda s: _lying(_instance_mask(s), 40000, 30000), "bad_instance_mask"),
 }
 # found only when the extract stage reads the replay files and the frames beyond the pair's two
 EXTRACT_STAGE = {
@@ -260,6 +281,8 @@ EXTRACT_STAGE = {
     "empty_augmented_json",
     "colour_key_past_255",
     "small_instance_mask",
+    "put_frame_claiming_30000x30000",
+    "instance_mask_claiming_40000x30000",
 }
 # odd but usable: a 600x600 replay-sized frame is scaled to 300x300, non-ASCII instructions are kept as they are,
 # pixels that convert exactly to 8-bit colour are read as that colour (grey, opaque alpha, 16-bit values x257)

@@ -11,8 +11,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SHARED, shared_marks
+from helpers import SHARED, lying_image, shared_marks
+from PIL import Image
 
+from alfredfc.alfred.files import header_size
 from alfredfc.alfred.frames import frame_file_name, frame_path, load_frame
 from alfredfc.alfred.pairs import find_placements
 from alfredfc.alfred.rle import decode_rle
@@ -620,6 +622,84 @@ def test_load_frame(tmp_path):
         with pytest.raises(EpisodeError) as error:
             load_frame(tmp_path / name)
         assert error.value.reason == reason and name in error.value.message
+
+
+REAL_FRAMES = sorted((Path(__file__).resolve().parent / "fixtures" / "alfred-real-frames").rglob("*.[jp][pn]g"))
+
+
+def _pil_written(tmp_path: Path) -> list[Path]:
+    """Frames written by Pillow in the kinds a download may hold: progressive and grey JPEG, 16-bit grey, RGBA and
+    palette PNG, a 600x600 replay-sized frame."""
+    colour = Image.fromarray(np.random.default_rng(3).integers(0, 256, (300, 300, 3), dtype=np.uint8))
+    kinds = {
+        "progressive.jpg": (colour, {"progressive": True, "quality": 90}),
+        "grey.jpg": (colour.convert("L"), {}),
+        "sixteen.png": (Image.fromarray(np.full((300, 300), 257 * 9, np.uint16)), {}),
+        "rgba.png": (colour.convert("RGBA"), {}),
+        "palette.png": (colour.convert("P"), {}),
+        "replay.png": (colour.resize((600, 600)), {}),
+    }
+    for name, (image, options) in kinds.items():
+        image.save(tmp_path / name, **options)
+    return [tmp_path / name for name in kinds]
+
+
+def test_the_header_size_is_pillows_and_the_decoded_size(tmp_path):
+    """On the real frames and masks and on Pillow's files, the size read from the header (without decoding) is what
+    Pillow's header reader and the decoder say."""
+    paths = [*REAL_FRAMES, *_pil_written(tmp_path)]
+    assert len(REAL_FRAMES) >= 18
+    for path in paths:
+        data = path.read_bytes()
+        decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED).shape[:2]
+        with Image.open(path) as image:
+            assert header_size(data, path.suffix) == image.size == decoded[::-1], path
+    assert [load_frame(path).shape for path in paths[-6:]] == [(300, 300, 3)] * 6
+
+
+# (encoded as, the size the header claims): the acceptance's 40000 x 30000 in both kinds, then more lies
+LYING_HEADERS = [
+    (".png", 40000, 30000),
+    (".jpg", 40000, 30000),
+    (".png", 30000, 30000),
+    (".jpg", 65535, 65535),
+    (".png", 2049, 2049),
+    (".jpg", 300, 40000),
+    (".png", 2**31 - 1, 2**31 - 1),
+]
+
+
+@pytest.mark.parametrize(("extension", "width", "height"), LYING_HEADERS)
+def test_a_frame_whose_header_claims_a_huge_size_is_refused_without_decoding(
+    tmp_path, monkeypatch, extension, width, height
+):
+    pixels = np.random.default_rng(width).integers(0, 256, (300, 300, 3), dtype=np.uint8)
+    ok, data = cv2.imencode(extension, pixels)
+    path = tmp_path / f"lying{extension}"
+    path.write_bytes(lying_image(data.tobytes(), width, height))
+    assert ok and path.stat().st_size < 300 * 300 * 4 and header_size(path.read_bytes(), extension) == (width, height)
+
+    def decoded(*args):
+        raise AssertionError("decoded a frame whose header was refused")
+
+    monkeypatch.setattr(cv2, "imdecode", decoded)
+    with pytest.raises(EpisodeError) as error:
+        load_frame(path)
+    assert error.value.reason == "bad_frame_size", error.value.message
+    assert error.value.message.startswith(f"{path}: its header claims {width}x{height}"), error.value.message
+
+
+def test_a_header_that_tells_the_truth_reads_as_before(tmp_path):
+    pixels = np.random.default_rng(1).integers(0, 256, (300, 300, 3), dtype=np.uint8)
+    for extension in (".png", ".jpg"):
+        data = cv2.imencode(extension, pixels)[1].tobytes()
+        (tmp_path / f"a{extension}").write_bytes(data)
+        (tmp_path / f"b{extension}").write_bytes(lying_image(data, 300, 300))
+        assert (load_frame(tmp_path / f"a{extension}") == load_frame(tmp_path / f"b{extension}")).all()
+    (tmp_path / "no-sof.jpg").write_bytes(b"\xff\xd8\xff\xda" + bytes(40) + b"\xff\xd9")
+    with pytest.raises(EpisodeError, match="no JPG header giving the image's size") as error:
+        load_frame(tmp_path / "no-sof.jpg")
+    assert error.value.reason == "bad_frame"
 
 
 # --- the real files ------------------------------------------------------------------------------------------------

@@ -4,7 +4,9 @@ Every file the build reads (traj_data.json, frames, replay masks, augmented_traj
 so each way a path can be wrong gives one EpisodeError naming the file and what is wrong with it: missing, a
 dangling symlink or a loop, a directory, a FIFO or device (checked before it is read: a FIFO would block the read
 forever), unreadable, and for images empty, of another kind than its extension, undecodable, of pixels that do not
-convert exactly to 8-bit colour (``PIXEL_RULE``), not square, or smaller than 300x300 (``SIZE_RULE``).
+convert exactly to 8-bit colour (``PIXEL_RULE``), not square, smaller than 300x300 or larger than MAX_FRAME_SIDE
+(``SIZE_RULE``). An image's size is read from its header (PNG's IHDR, JPEG's SOF) before any pixel is decoded: a
+file of a few kilobytes whose header claims 40000 x 30000 would otherwise make the decoder allocate gigabytes.
 """
 
 from __future__ import annotations
@@ -12,12 +14,13 @@ from __future__ import annotations
 import errno
 import os
 import stat
+import struct
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from alfredfc.alfred.records import FRAME_SIZE
+from alfredfc.alfred.records import FRAME_SIZE, MAX_FRAME_SIDE
 from alfredfc.errors import EpisodeError
 
 # extension -> (the bytes an image file of that kind starts with, those it ends with: a truncated JPEG decodes, grey
@@ -82,25 +85,85 @@ def decode_image(data: bytes, path: Path, bad: str, bad_size: str | None = None)
         raise EpisodeError(bad, f"{path}: not {extension[1:].upper()} data (the file starts with {data[:8]!r})")
     if not data.rstrip(b"\0").endswith(end):
         raise EpisodeError(bad, f"{path}: truncated (no {extension[1:].upper()} end marker, {len(data)} bytes)")
+    claimed = header_size(data, extension)
+    if claimed is None and extension in IMAGE_MARKERS:
+        raise EpisodeError(bad, f"{path}: no {extension[1:].upper()} header giving the image's size")
+    if claimed is not None:
+        _check_size(claimed, path, bad_size or bad, "its header claims")
     image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise EpisodeError(bad, f"{path}: not a decodable image")
     image = _to_colour(_to_8_bit(image, path, bad), path, bad)
     height, width = image.shape[:2]
-    if height != width:
+    if claimed is None:
+        _check_size((width, height), path, bad_size or bad, "it is")
+    elif claimed != (width, height):
         raise EpisodeError(
-            bad_size or bad, f"{path}: {width}x{height} is not square, cannot align with the 300x300 masks"
-        )
-    if height < FRAME_SIZE:
-        raise EpisodeError(
-            bad_size or bad,
-            f"{path}: {width}x{height} is smaller than the {FRAME_SIZE}x{FRAME_SIZE} "
-            "masks; scaling it up would invent detail (" + SIZE_RULE + ")",
+            bad, f"{path}: its header claims {claimed[0]}x{claimed[1]} but it decodes to {width}x{height}"
         )
     return image
 
 
-SIZE_RULE = "a frame or instance mask must be 300x300 or a larger square, which is scaled down to 300x300"
+SIZE_RULE = (
+    f"a frame or instance mask must be 300x300 or a larger square of at most {MAX_FRAME_SIDE}x{MAX_FRAME_SIDE}, "
+    "which is scaled down to 300x300"
+)
+
+
+def _check_size(size: tuple[int, int], path: Path, bad_size: str, claim: str) -> None:
+    """EpisodeError ``bad_size`` unless ``size`` (width, height) is a square within SIZE_RULE."""
+    width, height = size
+    if height != width:
+        raise EpisodeError(
+            bad_size, f"{path}: {claim} {width}x{height}, not square, cannot align with the 300x300 masks"
+        )
+    if height < FRAME_SIZE:
+        raise EpisodeError(
+            bad_size,
+            f"{path}: {claim} {width}x{height}, smaller than the {FRAME_SIZE}x{FRAME_SIZE} "
+            "masks; scaling it up would invent detail (" + SIZE_RULE + ")",
+        )
+    if height > MAX_FRAME_SIDE:
+        raise EpisodeError(
+            bad_size,
+            f"{path}: {claim} {width}x{height}, beyond the pixel budget of {MAX_FRAME_SIDE}x{MAX_FRAME_SIDE} "
+            f"(ALFRED's frames are {FRAME_SIZE}x{FRAME_SIZE}); not decoded",
+        )
+
+
+# JPEG's start-of-frame markers (SOF0..SOF15 but DHT, JPG and DAC, which share the range); markers without a length
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+_JPEG_STANDALONE = frozenset((0x01, *range(0xD0, 0xD9)))
+
+
+def header_size(data: bytes, extension: str) -> tuple[int, int] | None:
+    """(width, height) as the header of a PNG (IHDR) or JPEG (the first SOF segment) states it, read without
+    decoding a pixel; None when the extension is another or the header is not there."""
+    if extension == ".png":
+        if data[12:16] != b"IHDR" or len(data) < 24:
+            return None
+        return struct.unpack(">II", data[16:24])
+    if extension not in (".jpg", ".jpeg"):
+        return None
+    at = 2  # after SOI
+    while at + 4 <= len(data):
+        if data[at] != 0xFF:
+            return None
+        marker = data[at + 1]
+        if marker == 0xFF:  # a fill byte
+            at += 1
+        elif marker in _JPEG_STANDALONE:
+            at += 2
+        elif marker in _JPEG_SOF:
+            height, width = struct.unpack(">HH", data[at + 5 : at + 9]) if at + 9 <= len(data) else (None, None)
+            return None if width is None else (width, height)
+        elif marker == 0xDA:  # the scan starts: no SOF before it
+            return None
+        else:
+            at += 2 + struct.unpack(">H", data[at + 2 : at + 4])[0]
+    return None
+
+
 PIXEL_RULE = (
     "8-bit colour, or pixels that convert to it exactly: 16-bit values that are 8-bit values x257, grey, "
     "an opaque alpha channel"

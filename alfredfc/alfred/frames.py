@@ -7,7 +7,8 @@ extensions are accepted (.jpg first). Only the frames the pipeline reads need to
 Frame size: a larger square frame (e.g. a 600x600 replay image) is scaled down to 300x300 with INTER_AREA, a
 uniform scale that keeps the 300x300 RLE masks and boxes aligned and averages pixels without inventing any; a
 non-square frame cannot be aligned with them, and a smaller one (a 1x1 JPEG) would have to be scaled up, inventing
-the detail the masks and the detector see: both are rejected as 'bad_frame_size'. Grey, 16-bit (values x257) and
+the detail the masks and the detector see: both are rejected as 'bad_frame_size', as is a header claiming a side
+beyond ``MAX_FRAME_SIDE`` (read before decoding: ``alfred.files.header_size``). Grey, 16-bit (values x257) and
 opaque-alpha frames are read as the colour they hold exactly (``alfred.files.PIXEL_RULE``).
 """
 
@@ -49,7 +50,8 @@ def frame_path(episode: Episode, image_index: int) -> Path:
 
 def load_frame(path: Path) -> np.ndarray:
     """HxWx3 uint8 RGB at 300x300; 'missing_frame', 'bad_frame' (not a readable file, empty, corrupt, not a colour
-    image of its extension's kind), 'bad_frame_size' (not square, or smaller than 300x300)."""
+    image of its extension's kind), 'bad_frame_size' (not square, smaller than 300x300 or, by its header, larger
+    than MAX_FRAME_SIDE)."""
     image = decode_image(read_input(path, "missing_frame", "bad_frame"), path, "bad_frame", "bad_frame_size")
     if image.shape[0] != FRAME_SIZE:
         image = cv2.resize(image, (FRAME_SIZE, FRAME_SIZE), interpolation=cv2.INTER_AREA)

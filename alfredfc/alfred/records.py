@@ -11,6 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 FRAME_SIZE = 300  # raw_images are 300x300 in every ALFRED download
+# the largest frame or mask side read (a replay's 600x600 masks fit); a header claiming more is refused before any
+# pixel is decoded: 2048 x 2048 decodes to at most 32 MiB (4 channels of 16 bits), a 40000 x 30000 claim to 9 GiB
+MAX_FRAME_SIDE = 2048
 
 Box = tuple[float, float, float, float]
 
