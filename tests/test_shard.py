@@ -9,11 +9,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import build_args
 
 from alfredfc.cli import main
 from alfredfc.dataset.format import WORK
+from alfredfc.dataset.io import write_json_atomic
+from alfredfc.stages.chunks import ChunkStore
+from alfredfc.stages.shard import shard_chunks
 
 # the smallest torchvision Faster R-CNN: every build here is one-process vs sharded, so any backbone shows it
 SMALL = ("--set", 'detector.backbone="resnet18"')
@@ -103,6 +107,89 @@ def test_merge_refuses_shards_that_read_another_root(shards, tmp_path, capsys):
     marker_path.write_text(json.dumps(marker))
     assert main(["merge", "--out", str(tmp_path / "out"), str(shards[0]), str(changed)]) == 1
     assert f"{changed}: read other ALFRED files than {shards[0]}" in capsys.readouterr().err
+
+
+def _edit_arrays(change):
+    """An edit of a shard's first chunk's region arrays: ``change(arrays, entries)`` changes them in place."""
+
+    def edit(shard: Path) -> None:
+        store = ChunkStore.of(shard)
+        index = shard_chunks(store.read_marker())[0]
+        arrays, entries = store.arrays(index), next(store.entries([index]))[1]
+        change(arrays, [e for e in entries if "reject" not in e])
+        np.savez(store.work / "chunks" / f"{index:06d}.npz", **arrays)
+
+    return edit
+
+
+def _edit_entries(change):
+    """An edit of the first pair entry of a shard's first chunk: ``change(entry)``."""
+
+    def edit(shard: Path) -> None:
+        store = ChunkStore.of(shard)
+        path = store.entries_file(shard_chunks(store.read_marker())[0])
+        entries = json.loads(path.read_text())
+        change(next(e for e in entries if "reject" not in e))
+        path.write_text(json.dumps(entries) + "\n")
+
+    return edit
+
+
+def _first_rows(arrays, entries):
+    """The rows of the first pair's target regions in its chunk's arrays."""
+    return np.flatnonzero(arrays["slot"] == entries[0]["slot"])[: entries[0]["n_target_regions"]]
+
+
+def _iou_of_a_miss(arrays, entries):
+    rows = _first_rows(arrays, entries)
+    arrays["iou"][rows[np.argmin(arrays["iou"][rows])]] = 0.95  # a clear miss claimed to be a hit
+
+
+def _box_outside(arrays, entries):
+    arrays["boxes"][_first_rows(arrays, entries)[0], 2] = 400.0
+
+
+def _nan_feature(arrays, entries):
+    arrays["features"][_first_rows(arrays, entries)[0], 5] = np.nan
+
+
+# (edit, what the refusal must say beyond the shard and its chunk file)
+SHARD_EDITS = [
+    (_edit_arrays(_iou_of_a_miss), "disagree with the IoU of regions/boxes.npy"),
+    (_edit_arrays(_box_outside), "boxes outside the 300x300 frame"),
+    (_edit_arrays(_nan_feature), "regions/features.npy: holds NaN or infinite values"),
+    (_edit_entries(lambda e: e.update(target_box=[0.0, 0.0, 299.0, 299.0])), "disagree with the IoU"),
+    (_edit_entries(lambda e: e.update(mask_confidence=0.5)), "mask_confidence 0.5"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("edit", "message"), SHARD_EDITS)
+def test_merge_refuses_an_edited_and_re_signed_shard(shards, tmp_path, capsys, edit, message):
+    """The shard's signatures are recomputed after the edit, so only merge's content checks can see it."""
+    edited = tmp_path / "edited"
+    subprocess.run(["cp", "-a", str(shards[1]), str(edited)], check=True)
+    edit(edited)
+    store = ChunkStore.of(edited)
+    marker = store.read_marker()
+    write_json_atomic(store.work / "shard.json", {**marker, "files": store.signatures(shard_chunks(marker))})
+    capsys.readouterr()
+    assert main(["merge", "--out", str(tmp_path / "out"), str(shards[0]), str(edited)]) == 1
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "Traceback" not in error, error
+    assert f"{edited}: shard 1 of 2 fails the content checks of `alfredfc validate`" in error, error
+    chunk = store.entries_file(shard_chunks(marker)[0])
+    assert message in error and (f"{chunk}, episode " in error or "regions/" in error), error
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["edited"]  # the scratch folder is gone
+
+
+def test_merge_help_says_what_it_checks(capsys):
+    with pytest.raises(SystemExit):
+        main(["merge", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for checked in ("sha256", "content checks of `alfredfc validate`", "labels against IoUs", "negative kinds"):
+        assert checked in text, checked
 
 
 def test_shard_flags_are_checked(synth_root, tmp_path, capsys):

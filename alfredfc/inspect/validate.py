@@ -478,12 +478,18 @@ def validate_dataset(out: Path) -> list[str]:
     except (FileNotFoundError, ValueError) as error:
         return [f"manifest.json: {error}"]
     problems = [f"manifest.json: missing key {key!r}" for key in MANIFEST_KEYS if key not in manifest]
-    problems += check_files(out, manifest)
+    return problems + check_files(out, manifest) + check_contents(out, manifest)
+
+
+def check_contents(out: Path, manifest: dict, coverage: bool = True) -> list[str]:
+    """Every check of what the files say, whatever signs them: pairs and their region rows, masks, samples (labels
+    against IoUs and thresholds, kinds, joins, the format-3 rules), balance and splits; with ``coverage``, also that
+    every scanned episode is accounted for (a shard's scan covers the whole root, so merge checks a shard without)."""
     try:
         config = SampleConfig.of_build((manifest.get("recipe") or {}).get("samples", {}))
     except (TypeError, ValueError) as error:
-        return problems + [f"manifest.json: recipe [samples] is not usable ({error})"]
-    tables = {}
+        return [f"manifest.json: recipe [samples] is not usable ({error})"]
+    problems, tables = [], {}
     for relative in [PAIRS] + [samples_file(split) for split in SPLITS]:
         tables[relative], found = _read_lines(out, relative)
         problems += found
@@ -493,7 +499,8 @@ def validate_dataset(out: Path) -> list[str]:
     problems += found
     pairs = tables[PAIRS]
     samples = {split: tables[samples_file(split)] for split in SPLITS}
-    problems += check_coverage(out, manifest, pairs)
+    if coverage:
+        problems += check_coverage(out, manifest, pairs)
     problems += check_pairs(out, pairs, arrays)
     problems += check_masks(pairs, (manifest.get("recipe") or {}).get("mask", {}))
     problems += check_samples(pairs, samples, arrays, config)

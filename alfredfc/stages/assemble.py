@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -34,12 +34,12 @@ from alfredfc.stages.split import make_splits
 
 
 def assemble(
-    out: Path, store: ChunkStore, n_chunks: int, output: OutputConfig, progress: bool
+    out: Path, store: ChunkStore, chunks: Iterable[int], output: OutputConfig, progress: bool
 ) -> tuple[list[dict], list[dict]]:
-    """pairs.jsonl, images/ and regions/*.npy from the chunks, streaming one chunk at a time; the pairs.jsonl lines
-    and the chunks' reject lines."""
+    """pairs.jsonl, images/ and regions/*.npy from the chunks ``chunks`` (all of a build's, or one shard's for
+    merge's checks), streaming one chunk at a time; the pairs.jsonl lines and the chunks' reject lines."""
     pairs, rejects = [], []
-    for index, entries in store.entries(n_chunks):
+    for index, entries in store.entries(chunks):
         for entry in entries:
             if "reject" in entry:
                 rejects.append(entry["reject"])

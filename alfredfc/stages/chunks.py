@@ -54,6 +54,10 @@ class ChunkStore:
     def _destination_path(self, index: int, slot: int) -> Path:
         return self.work / "images" / f"{index:06d}-{slot:02d}-destination.png"
 
+    def entries_file(self, index: int) -> Path:
+        """The file of chunk ``index``'s entries (what a message about one of its pairs names)."""
+        return self._entries_path(index)
+
     def done(self, index: int) -> bool:
         return self._entries_path(index).is_file()
 
@@ -68,9 +72,9 @@ class ChunkStore:
         write_bytes_atomic(self._arrays_path(index), buffer.getvalue())
         write_bytes_atomic(self._entries_path(index), (to_json(entries) + "\n").encode("utf-8"))
 
-    def entries(self, n_chunks: int) -> Iterator[tuple[int, list[dict]]]:
-        """(index, entries) of chunks 0..n_chunks-1, in order."""
-        for index in range(n_chunks):
+    def entries(self, chunks: Iterable[int]) -> Iterator[tuple[int, list[dict]]]:
+        """(index, entries) of the chunks ``chunks``, in their order."""
+        for index in chunks:
             path = self._entries_path(index)
             try:
                 yield index, json.loads(path.read_text(encoding="utf-8"))

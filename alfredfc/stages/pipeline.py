@@ -198,7 +198,7 @@ def finish_build(
     out, recipe, store = request.out, request.recipe, ChunkStore.of(request.out)
     rejects = list(rejects)
     started = time.perf_counter()
-    pairs, chunk_rejects = assemble.assemble(out, store, n_chunks, recipe.output, request.progress)
+    pairs, chunk_rejects = assemble.assemble(out, store, range(n_chunks), recipe.output, request.progress)
     rejects.extend(chunk_rejects)
     check_strict(request.strict, rejects)
     seconds["assemble"] = time.perf_counter() - started

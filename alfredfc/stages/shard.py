@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import timedelta
 from pathlib import Path
 
@@ -40,9 +40,16 @@ BARRIER_TIMEOUT = timedelta(days=7)
 
 
 def merge_shards(
-    out: Path, shard_dirs: Sequence[Path], force: bool = False, strict: bool = False, progress: bool = True
+    out: Path,
+    shard_dirs: Sequence[Path],
+    force: bool = False,
+    strict: bool = False,
+    progress: bool = True,
+    check: Callable[[Path, dict, BuildRecipe, Path], None] | None = None,
 ) -> BuildSummary:
-    """The finished dataset in ``out`` from the finished shard builds in ``shard_dirs``."""
+    """The finished dataset in ``out`` from the finished shard builds in ``shard_dirs``; ``check(shard_dir, marker,
+    recipe, out)`` runs on each shard once its signatures are checked, before anything is merged (``alfredfc
+    merge`` passes validate's content checks, ``alfredfc.inspect.shard_check``)."""
     out = Path(out)
     shard_dirs = [Path(d) for d in shard_dirs]
     if any(out.resolve() == d.resolve() for d in shard_dirs):
@@ -50,6 +57,9 @@ def merge_shards(
     markers = [ChunkStore.of(d).read_marker() for d in shard_dirs]
     key = _check_shards(shard_dirs, markers)
     recipe = parse_section(BuildRecipe, key["recipe"], f"{shard_dirs[0]}: the shard marker's recipe")
+    for shard_dir, marker in zip(shard_dirs, markers):
+        if check is not None:
+            check(shard_dir, marker, recipe, out)
     request = BuildRequest(
         alfred_root=Path(key["alfred_root"]),
         out=out,
@@ -68,14 +78,15 @@ def merge_shards(
         store = ChunkStore.of(out)
         by_index = sorted(zip(markers, shard_dirs), key=lambda m: m[0]["shard"][0])
         for marker, shard_dir in by_index:
-            store.gather(ChunkStore.of(shard_dir), _shard_chunks(marker))
+            store.gather(ChunkStore.of(shard_dir), shard_chunks(marker))
         store.write_detector(_detector_description([d for _, d in by_index]))
         seconds = {"gather": time.perf_counter() - started}
         first = by_index[0][0]
         return finish_build(request, key, first["chunks"], first["source"], first["scan_rejects"], seconds, 0)
 
 
-def _shard_chunks(marker: dict) -> range:
+def shard_chunks(marker: dict) -> range:
+    """The chunks a shard marker's shard owns."""
     index, count = marker["shard"]
     return range(index, marker["chunks"], count)
 
@@ -101,13 +112,13 @@ def _check_shards(shard_dirs: Sequence[Path], markers: Sequence[dict]) -> dict:
         raise BuildError(f"shards {found}: need each of shards 0..{count - 1} of {count} exactly once")
     for shard_dir, marker in zip(shard_dirs, markers):
         store = ChunkStore.of(shard_dir)
-        missing = store.missing(_shard_chunks(marker))
+        missing = store.missing(shard_chunks(marker))
         if missing:
             raise BuildError(
                 f"{shard_dir}: chunk {missing[0]} of shard {marker['shard'][0]} is missing; rerun "
                 "that shard's build command"
             )
-        store.check_signatures(marker["files"], _shard_chunks(marker))
+        store.check_signatures(marker["files"], shard_chunks(marker))
     return key
 
 
