@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from alfredfc.cli import main
 from alfredfc.dataset.format import signed_files
@@ -216,3 +217,65 @@ def test_a_task_folder_in_train_and_val_is_named():
         manifest = {"recipe": {"split": {"group_by": group_by}}, "counts": {}}
         problems = check_splits(pairs, samples, manifest, config)
         assert (f"samples/val.jsonl: task folder {folder} is also in train" in problems) == named, problems
+
+
+def _plant_referents(out: Path, kind: str, referents) -> tuple[int, dict]:
+    """The first train sample of ``kind`` and its pair, the pair's line given ``referent_boxes =
+    referents(the box of the sample's target region)``, the manifest re-signed: (line, sample)."""
+    pairs = read_jsonl(out / "pairs.jsonl")
+    boxes = np.load(out / "regions" / "boxes.npy")
+    rows = read_jsonl(out / "samples" / "train.jsonl")
+    line = next(k for k, r in enumerate(rows) if r["negative_kind"] == kind)
+    row = rows[line]
+    pair = next(p for p in pairs if p["target_regions"][0] <= row["target_region"] < p["target_regions"][1])
+    pair["referent_boxes"] = referents([float(v) for v in boxes[row["target_region"]]])
+    write_jsonl_atomic(out / "pairs.jsonl", pairs)
+    _rewrite_with_checksums(out)
+    return line + 1, row
+
+
+def _narrowed(box: list[float]) -> list[float]:
+    """``box`` cut to its left 60%: IoU 0.6 with it."""
+    return [box[0], box[1], box[0] + 0.6 * (box[2] - box[0]), box[3]]
+
+
+# (negative kind, the referent boxes planted from the sample's target region's box, what validate must say); None:
+# a referent that overlaps the clear miss at IoU 0.216 <= negative_iou, which breaks nothing
+PICK_TWO_BREAKS = [
+    ("region", lambda box: [box], "referent_boxes at IoU 1.000 > samples.negative_iou 0.3"),
+    ("both", lambda box: [[0.0, 0.0, 1.0, 1.0], _narrowed(box)], "referent_boxes at IoU 0.600 > samples.negative_iou"),
+    ("region", lambda box: [_narrowed(_narrowed(_narrowed(box)))], None),
+    ("both", lambda box: [box[:3]], "is not a list of boxes in the frame"),
+    ("region", lambda box: [[box[2], box[1], box[0], box[3]]], "is not a list of boxes in the frame"),
+]
+
+
+@pytest.mark.parametrize(("kind", "referents", "message"), PICK_TWO_BREAKS)
+def test_a_broken_pick_two_rule_is_named(built_dataset, tmp_path, capsys, kind, referents, message):
+    """A clear miss of the target on the target type's other object ("two X" names it too) breaks the pick-two
+    rule; the copy is re-signed, so only the content check can see it."""
+    out = corrupted(built_dataset, tmp_path / "OUT")
+    line, row = _plant_referents(out, kind, referents)
+    code, text = validate(out, capsys)
+    if message is None:
+        assert code == 0, text
+        return
+    assert code == 1 and message in text, text
+    if "referent_boxes at IoU" in message:
+        where = f"samples/train.jsonl:{line}: target_region {row['target_region']} "
+        assert f"{where}(IoU {row['target_iou']:.3f}) is a clear miss of the target in a {kind!r} sample" in text
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_a_positive_beyond_the_cap_per_instruction_is_named(built_dataset, tmp_path, capsys, split):
+    out = corrupted(built_dataset, tmp_path / "OUT")
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["recipe"]["samples"]["max_positives_per_instruction"] = 1
+    write_json_atomic(out / "manifest.json", manifest)
+    rows = read_jsonl(out / "samples" / f"{split}.jsonl")
+    rows.append(next(r for r in rows if r["negative_kind"] == "none"))
+    write_jsonl_atomic(out / "samples" / f"{split}.jsonl", rows)
+    _rewrite_with_checksums(out)
+    code, text = validate(out, capsys)
+    assert code == 1
+    assert f"samples/{split}.jsonl:{len(rows)}: a positive beyond samples.max_positives_per_instruction = 1" in text

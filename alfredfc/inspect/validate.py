@@ -36,11 +36,11 @@ from alfredfc.dataset.format import (
     signed_files,
 )
 from alfredfc.dataset.io import file_checksums, read_jsonl
-from alfredfc.dataset.kinds import SAMPLE_KINDS, negative_counts
+from alfredfc.dataset.kinds import POSITIVE_KIND, SAMPLE_KINDS, negative_counts
 from alfredfc.environment import version_differences
 from alfredfc.errors import DatasetError
 from alfredfc.recipe.build import GROUP_BY, UNCERTAIN_POLICIES, SampleConfig
-from alfredfc.stages.label import region_labels
+from alfredfc.stages.label import other_referent, region_labels
 from alfredfc.stages.mask import is_uncertain
 from alfredfc.stages.samples import sample_id, sample_labels
 from alfredfc.stages.split import group_key
@@ -155,6 +155,8 @@ def check_pairs(out: Path, pairs: list[dict], arrays: dict[str, np.ndarray]) -> 
             continue
         if pair["pair_index"] != line - 1:
             problems.append(f"{where}: pair_index {pair['pair_index']}, expected {line - 1} (line order)")
+        if "referent_boxes" in pair and not _boxes_ok(pair["referent_boxes"]):
+            problems.append(f"{where}: referent_boxes {pair['referent_boxes']!r} is not a list of boxes in the frame")
         for frame in FRAMES:
             relative = pair["images"].get(frame)
             if not isinstance(relative, str) or not (out / relative).is_file():
@@ -181,6 +183,18 @@ def check_pairs(out: Path, pairs: list[dict], arrays: dict[str, np.ndarray]) -> 
     if rows is not None and sorted(covered) != _tiling(sorted(covered), rows):
         problems.append(f"pairs.jsonl: region ranges overlap or leave rows of regions/ ({rows} rows) unassigned")
     return problems
+
+
+def _boxes_ok(boxes) -> bool:
+    """``boxes`` is a list of [x1, y1, x2, y2] in the frame, x1 <= x2, y1 <= y2."""
+    return isinstance(boxes, list) and all(
+        isinstance(box, list)
+        and len(box) == 4
+        and all(_type_ok(v, float) and 0 <= v <= FRAME_SIZE for v in box)
+        and box[0] <= box[2]
+        and box[1] <= box[3]
+        for box in boxes
+    )
 
 
 def check_masks(pairs: list[dict], mask_recipe: dict) -> list[str]:
@@ -253,7 +267,8 @@ def check_samples(
     by_episode = {p["episode"]: p for p in pairs if "episode" in p}
     pair_of_row = np.asarray(arrays["pair_index"]) if "pair_index" in arrays else None
     iou = np.asarray(arrays["iou"]) if "iou" in arrays else None
-    problems, seen_ids, seen_triples = [], set(), set()
+    boxes = np.asarray(arrays["boxes"]) if "boxes" in arrays else None
+    problems, seen_ids, seen_triples, positives = [], set(), set(), Counter()
     for split in SPLITS:
         for line, row in enumerate(samples[split], start=1):
             where = f"{samples_file(split)}:{line}"
@@ -267,6 +282,14 @@ def check_samples(
                 else None
             )
             problems += _check_sample(where, split, row, pair, by_episode.get(row["instruction_episode"]), iou, config)
+            if pair is not None:
+                problems += _check_referent(where, row, pair, boxes, config)
+                positives[pair["pair_index"], row["repeat_idx"]] += row["negative_kind"] == POSITIVE_KIND.name
+                if positives[pair["pair_index"], row["repeat_idx"]] == config.max_positives_per_instruction + 1:
+                    problems.append(
+                        f"{where}: a positive beyond samples.max_positives_per_instruction = "
+                        f"{config.max_positives_per_instruction} for repeat_idx {row['repeat_idx']} of {row['episode']}"
+                    )
             if row["sample_id"] in seen_ids:
                 problems.append(f"{where}: sample_id {row['sample_id']} occurs more than once")
             seen_ids.add(row["sample_id"])
@@ -308,6 +331,24 @@ def _check_sample(
                 f"{float(iou[region]):.6f}"
             )
     return check_sample_row(where, split, row, config if in_range else None, pair, source) + problems
+
+
+def _check_referent(where: str, row: dict, pair: dict, boxes: np.ndarray | None, config: SampleConfig) -> list[str]:
+    """The pick-two rule: a target region overlapping one of the pair's ``referent_boxes`` (the target type's other
+    object: "two X" names it too) at IoU > negative_iou is never a clear miss of the target (``other_referent``)."""
+    referents, region = pair.get("referent_boxes"), row["target_region"]
+    if not referents or not _boxes_ok(referents) or boxes is None or not 0 <= region < len(boxes):
+        return []  # none known, or reported by check_pairs / _check_sample
+    if row["target_iou"] > config.negative_iou or not other_referent(boxes[region], referents, config.negative_iou)[0]:
+        return []
+    overlap = float(box_iou(np.asarray(boxes[region]).reshape(1, 4), np.asarray(referents, np.float32)).max())
+    return [
+        (
+            f"{where}: target_region {region} (IoU {row['target_iou']:.3f}) is a clear miss of the target in a "
+            f"{row['negative_kind']!r} sample, but it overlaps the pair's referent_boxes at IoU {overlap:.3f} > "
+            f"samples.negative_iou {config.negative_iou}: the target type's other object is no clear miss (pick two)"
+        )
+    ]
 
 
 def check_sample_row(
