@@ -3,7 +3,9 @@ byte-identical to an uninterrupted build; no file is ever visible under its fina
 write (injected, or a real full tmpfs) is a clear error and the rerun resumes.
 
 Run as a script, this file is the build that kills itself: ``python test_interrupt.py STAGE N BUILD-ARGS...``
-sends SIGKILL to its own process at the N-th event of STAGE (a torn write leaves half a temporary file first).
+sends SIGKILL to its own process at the N-th event of STAGE (a torn write leaves half a temporary file first);
+``python test_interrupt.py --file-size-limit BYTES BUILD-ARGS...`` is the build under a file-size limit (``ulimit
+-f``: a write past it fails with EFBIG, SIGXFSZ ignored), a full disk that needs no root.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import errno
 import json
 import os
 import random
+import re
+import resource
 import signal
 import subprocess
 import sys
@@ -202,6 +206,7 @@ def test_a_full_tmpfs_is_a_clear_error_and_the_rerun_resumes(synth_root, baselin
         assert main(build_args(synth_root, out, *LIMIT)) == 1
         error = capsys.readouterr().err
         assert "No space left on device" in error and f"{out}/" in error and "rerun the same command" in error
+        assert "the rest of the build needs " in error and f" MiB in {out} (" in error and " is free there" in error
         subprocess.run(["mount", "-o", "remount,size=256m", str(mount)], check=True)
         assert main(build_args(synth_root, out, *LIMIT)) == 0
         assert tree(out) == baseline
@@ -209,6 +214,48 @@ def test_a_full_tmpfs_is_a_clear_error_and_the_rerun_resumes(synth_root, baselin
         subprocess.run(["umount", str(mount)], check=True)
 
 
+def _limit_file_size(limit: int) -> None:
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+
+# (--limit, the file-size limit in bytes, the file it stops the build at): no destination frame (120-150 KB) fits
+# under 100 KB, so the first chunk stops; under 520 KB the chunks (at most 480 KB) fit and the assembled
+# regions/features.npy of all 20 episodes (570 KB) does not
+FILE_SIZE_LIMITS = [(LIMIT, 100_000, ".work/images/000000-00-destination.png"), ((), 520_000, "regions/features.npy")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("limit", "file_size", "stopped_at"), FILE_SIZE_LIMITS)
+def test_a_file_size_limit_stops_the_build_cleanly_and_the_rerun_resumes(
+    synth_root, request, tmp_path, limit, file_size, stopped_at
+):
+    """The build stops with one line naming OUT, the file, the space the rest needs and what is free; nothing is
+    visible half-written; rerun without the limit, it resumes to the bytes of an uninterrupted build."""
+    whole = request.getfixturevalue("baseline") if limit else tree(request.getfixturevalue("built_dataset"))
+    out = tmp_path / "out"
+    args = [sys.executable, __file__, "--file-size-limit", str(file_size), *build_args(synth_root, out, *limit)]
+    child = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    error = child.stderr.strip().splitlines()[-1]
+    assert child.returncode == 1 and "Traceback" not in child.stderr, child.stderr[-2000:]
+    assert error.startswith(f"alfredfc build: error: {out}: cannot write {out / stopped_at}"), error
+    assert "(File too large)" in error and "rerun the same command to resume" in error, error
+    figure = re.search(rf"the rest of the build needs ([\d.]+) MiB in {re.escape(str(out))} \(", error)
+    needed = float(figure.group(1)) * 2**20
+    size = sum(len(data) for data in whole.values())
+    if limit:  # no chunk finished: a bound, never below what the build writes
+        assert needed >= size and "at most" in error, error
+    else:  # measured on the finished chunks: the final files' size, within what JSON files and zip headers make
+        assert 0.8 * size <= needed <= 1.5 * size and "as measured on 2 finished chunk(s)" in error, (needed, size)
+    assert not (out / "manifest.json").exists()
+    _assert_nothing_half_written(out, whole)
+    assert main(build_args(synth_root, out, *limit)) == 0
+    assert tree(out) == whole
+
+
 if __name__ == "__main__":
-    _install_kill(sys.argv[1], int(sys.argv[2]))
+    if sys.argv[1] == "--file-size-limit":
+        _limit_file_size(int(sys.argv[2]))
+    else:
+        _install_kill(sys.argv[1], int(sys.argv[2]))
     sys.exit(main(sys.argv[3:]))

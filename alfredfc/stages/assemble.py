@@ -91,12 +91,12 @@ def _open_region_array(path: Path, dtype, shape: tuple) -> np.memmap:
     """A writable .npy memmap (its folder made) whose blocks are allocated up front: a full disk is then an OSError
     here, not a SIGBUS later when a page of the map is written."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    array = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
-    with open(path, "r+b") as f:
-        try:
+    try:
+        array = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+        with open(path, "r+b") as f:
             os.posix_fallocate(f.fileno(), 0, os.fstat(f.fileno()).st_size)
-        except OSError as error:
-            raise OSError(error.errno, error.strerror, str(path)) from error
+    except OSError as error:
+        raise OSError(error.errno, error.strerror, str(path)) from error
     return array
 
 

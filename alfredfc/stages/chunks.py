@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import zipfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -20,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.dataset.format import REGIONS, WORK
+from alfredfc.alfred.records import FRAME_SIZE
+from alfredfc.dataset.format import FRAMES, REGIONS, WORK
 from alfredfc.dataset.io import file_checksums, link_atomic, sha256_file, to_json, write_bytes_atomic, write_json_atomic
 from alfredfc.errors import BuildError
 
@@ -141,6 +143,29 @@ class ChunkStore:
         """Hard links (copies across filesystems) of the files of ``source``'s ``chunks``."""
         for name in source.files(chunks):
             link_atomic(source.work / name, self.work / name)
+
+    def space_needed(self, episodes: dict[int, int], regions_per_frame: int, final: bool = True) -> tuple[int, str]:
+        """(bytes, how they were found): about what the rest of a build of the chunks ``episodes`` (index -> its
+        episodes) takes under OUT: the chunks not done and, with ``final``, the finished dataset (the chunks' rows
+        and destination images again, plus the target frames copied from the root), .work staying until the end.
+        Measured per episode on the finished chunks; with none, bounded by ``regions_per_frame`` rows and a raw
+        300x300 RGB image per frame."""
+        done = [index for index in episodes if self.done(index)]
+        total, done_episodes = sum(episodes.values()), sum(episodes[index] for index in done)
+        if done_episodes:
+            work = sum((self.work / name).stat().st_size for name in self.files(done)) / done_episodes
+            targets = sum(
+                os.path.getsize(entry["target_source"])
+                for _, entries in self.entries(done)
+                for entry in entries
+                if os.path.isfile(entry.get("target_source", ""))
+            )
+            dataset, how = work + targets / done_episodes, f"about, as measured on {len(done)} finished chunk(s)"
+        else:
+            row = sum(np.dtype(a.dtype or "float32").itemsize * int(np.prod(a.shape)) for a in REGIONS.values())
+            work = dataset = len(FRAMES) * (regions_per_frame * row + FRAME_SIZE * FRAME_SIZE * 3)
+            how = f"at most, no chunk being finished: {regions_per_frame} regions and a raw image per frame"
+        return int((total - done_episodes) * work + (total * dataset if final else 0)), how
 
     def has_detector(self) -> bool:
         return (self.work / DETECTOR).is_file()

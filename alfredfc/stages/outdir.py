@@ -12,6 +12,7 @@ import fcntl
 import json
 import os
 import shutil
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -91,6 +92,32 @@ def write_failures_as_build_errors(out: Path):
             f"{out / WORK}: free disk space (or fix the cause) and rerun the same command "
             "to resume"
         ) from error
+
+
+# a full disk, a full quota, a file-size limit (``ulimit -f``, with SIGXFSZ ignored): more space is the remedy
+OUT_OF_SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+@contextmanager
+def space_reported(out: Path, needed: Callable[[], tuple[int, str]]):
+    """A write under OUT refused for want of space becomes a BuildError naming the folder, the space the rest of the
+    build needs there (``needed()``: bytes, and how they were found) and what is free, so the user knows how much to
+    free before the rerun resumes."""
+    try:
+        yield
+    except OSError as error:
+        if error.errno not in OUT_OF_SPACE:
+            raise
+        size, how = needed()
+        raise BuildError(
+            f"{out}: cannot write {error.filename or 'a file'} ({error.strerror or error}); the rest of the build "
+            f"needs {_mib(size)} in {out} ({how}), {_mib(shutil.disk_usage(out).free)} is free there: free space "
+            f"(or lift the limit) and rerun the same command to resume, the finished work is kept in {out / WORK}"
+        ) from error
+
+
+def _mib(size: int) -> str:
+    return f"{size / 2**30:,.1f} GiB" if size >= 2**30 else f"{size / 2**20:.1f} MiB"
 
 
 def _is_output_failure(error: OSError, out: Path) -> bool:

@@ -39,7 +39,7 @@ from alfredfc.region_sources import REGION_SOURCES
 from alfredfc.stages import assemble
 from alfredfc.stages.chunks import ChunkStore, partition
 from alfredfc.stages.mask_summary import confidence_summary
-from alfredfc.stages.outdir import claimed, finished_build_matches, prepare_out
+from alfredfc.stages.outdir import claimed, finished_build_matches, prepare_out, space_reported
 from alfredfc.stages.regions import make_chunk
 from alfredfc.stages.rejects import (
     BEYOND_LIMIT,
@@ -156,7 +156,22 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
         "fingerprint": assemble.source_fingerprint(scans),
     }
     store = ChunkStore.of(out)
-    owned = [i for i in range(len(chunks)) if shard is None or shard.owns(i)]
+    episodes = {index: len(chunks[index]) for index in _owned(len(chunks), shard)}
+    with space_reported(out, lambda: store.space_needed(episodes, recipe.detector.max_regions, final=shard is None)):
+        return _chunks_and_finish(request, key, chunks, source, rejects, seconds, usable)
+
+
+def _owned(n_chunks: int, shard: Shard | None) -> list[int]:
+    """The chunks this process makes: all, or its shard's."""
+    return [i for i in range(n_chunks) if shard is None or shard.owns(i)]
+
+
+def _chunks_and_finish(
+    request: BuildRequest, key: dict, chunks: list, source: dict, rejects: list[dict], seconds: dict, usable: list
+) -> BuildSummary | ShardSummary:
+    """The chunks not done yet (extract, detect, label), then the shard marker or the final files."""
+    recipe, shard, store = request.recipe, request.shard, ChunkStore.of(request.out)
+    owned = _owned(len(chunks), shard)
     todo = [i for i in owned if not store.done(i)]
     started = time.perf_counter()
     detector = None
@@ -181,7 +196,7 @@ def _build(request: BuildRequest) -> BuildSummary | ShardSummary:
                 "files": store.signatures(owned),
             }
         )
-        return ShardSummary(out, shard, len(owned), len(chunks), seconds, len(owned) - len(todo))
+        return ShardSummary(request.out, shard, len(owned), len(chunks), seconds, len(owned) - len(todo))
     return finish_build(request, key, len(chunks), source, rejects, seconds, len(chunks) - len(todo))
 
 
