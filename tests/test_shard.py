@@ -221,3 +221,33 @@ def test_torchrun_build_on_two_gloo_processes_equals_one_process_build(synth_roo
     assert result.returncode == 0, result.stderr[-3000:]
     assert "image pairs" in result.stdout and "shard 1 of 2" in result.stdout
     assert_same_tree(out, one_process)
+
+
+# the merge under a file-size limit (``ulimit -f``, SIGXFSZ ignored so that a write past it fails with EFBIG)
+LIMITED_MERGE = """import resource, signal, sys
+from alfredfc.cli import main
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[1]), resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.slow
+def test_a_merge_out_of_space_says_what_it_needs_and_the_rerun_finishes(shards, one_process, tmp_path, capsys):
+    """The limit lies between the shards' largest file and the merged regions/features.npy, so the chunks gather
+    and the shards' content checks pass, and the merge stops at the final arrays."""
+    largest = max(p.stat().st_size for shard in shards for p in (shard / WORK).rglob("*") if p.is_file())
+    features = (one_process / "regions" / "features.npy").stat().st_size
+    assert features > 1.05 * largest, (features, largest)
+    out = tmp_path / "merged"
+    limit = str((largest + features) // 2)
+    args = [sys.executable, "-c", LIMITED_MERGE, limit, "merge", "--out", str(out), *map(str, shards)]
+    child = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    error = child.stderr.strip().splitlines()[-1]
+    assert child.returncode == 1 and "Traceback" not in child.stderr, child.stderr[-2000:]
+    assert error.startswith(f"alfredfc merge: error: {out}: cannot write {out / 'regions' / 'features.npy'}"), error
+    assert "the rest of the build needs " in error and "as measured on 2 finished chunk(s)" in error, error
+    assert "is free there" in error and "rerun the same command to resume" in error, error
+    assert not (out / "manifest.json").exists() and not (out / "regions" / "features.npy").exists()
+    assert main(["merge", "--out", str(out), *map(str, shards)]) == 0
+    assert_same_tree(out, one_process)

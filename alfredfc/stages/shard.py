@@ -20,7 +20,7 @@ from alfredfc.errors import BuildError
 from alfredfc.recipe import DEVICES, parse_section
 from alfredfc.recipe.build import BuildRecipe
 from alfredfc.stages.chunks import ChunkStore
-from alfredfc.stages.outdir import claimed, finished_build_matches, prepare_out
+from alfredfc.stages.outdir import claimed, finished_build_matches, prepare_out, space_reported
 from alfredfc.stages.pipeline import (
     BuildRequest,
     BuildSummary,
@@ -82,7 +82,9 @@ def merge_shards(
         store.write_detector(_detector_description([d for _, d in by_index]))
         seconds = {"gather": time.perf_counter() - started}
         first = by_index[0][0]
-        return finish_build(request, key, first["chunks"], first["source"], first["scan_rejects"], seconds, 0)
+        episodes = {index: len(entries) for index, entries in store.entries(range(first["chunks"]))}
+        with space_reported(out, lambda: store.space_needed(episodes, recipe.detector.max_regions)):
+            return finish_build(request, key, first["chunks"], first["source"], first["scan_rejects"], seconds, 0)
 
 
 def shard_chunks(marker: dict) -> range:
