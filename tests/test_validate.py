@@ -279,3 +279,159 @@ def test_a_positive_beyond_the_cap_per_instruction_is_named(built_dataset, tmp_p
     code, text = validate(out, capsys)
     assert code == 1
     assert f"samples/{split}.jsonl:{len(rows)}: a positive beyond samples.max_positives_per_instruction = 1" in text
+
+
+def _lines(out: Path, relative: str, change) -> None:
+    """``relative``'s lines, ``change(rows)`` in place, written back."""
+    rows = read_jsonl(out / relative)
+    change(rows)
+    write_jsonl_atomic(out / relative, rows)
+
+
+def _array(out: Path, name: str, change) -> None:
+    """``regions/<name>.npy``, ``change(array, pairs)`` in place, written back."""
+    array = np.load(out / "regions" / f"{name}.npy")
+    change(array, read_jsonl(out / "pairs.jsonl"))
+    write_npy_atomic(out / "regions" / f"{name}.npy", array)
+
+
+def _of_kind(rows: list[dict], kind: str) -> dict:
+    return next(r for r in rows if r["negative_kind"] == kind)
+
+
+def _partner_of_the_same_object_type(out: Path) -> None:
+    """An 'instruction' sample's instruction swapped for one of an episode of the same object type, which
+    samples.instruction_partners = 'disjoint-types' forbids."""
+    pairs = read_jsonl(out / "pairs.jsonl")
+    by_episode = {p["episode"]: p for p in pairs}
+
+    def change(rows):
+        for row in rows:
+            image = by_episode[row["episode"]]
+            same = [p for p in pairs if p["object_type"] == image["object_type"] and p["episode"] != row["episode"]]
+            if row["negative_kind"] == "instruction" and same:
+                row.update(instruction_episode=same[0]["episode"], repeat_idx=0)
+                row["instruction"] = same[0]["instructions"][0]["text"]
+                return
+        raise AssertionError("no instruction sample whose object type has another episode")
+
+    _lines(out, "samples/train.jsonl", change)
+
+
+def _a_later_score_higher(array, pairs):
+    start = next(p["target_regions"][0] for p in pairs if p["target_regions"][1] - p["target_regions"][0] >= 2)
+    array[start + 1] = array[start] + 1.0
+
+
+# (the rule, an edit of a copy that breaks it, what validate must say): the copy is re-signed, so only the content
+# check can see it; the rules checked elsewhere (labels, region sides, splits, counts, IoUs, pick two) are above
+RULES = [
+    ("partners", _partner_of_the_same_object_type, "not allowed onto"),
+    (
+        "own instruction",
+        lambda out: _lines(
+            out,
+            "samples/train.jsonl",
+            lambda rows: _of_kind(rows, "instruction").update(
+                instruction_episode=_of_kind(rows, "instruction")["episode"]
+            ),
+        ),
+        "a 'instruction' sample with instruction_episode",
+    ),
+    (
+        "kind",
+        lambda out: _lines(out, "samples/train.jsonl", lambda rows: rows[0].update(negative_kind="odd")),
+        "negative_kind 'odd' is not one of",
+    ),
+    (
+        "text",
+        lambda out: _lines(out, "samples/val.jsonl", lambda rows: rows[0].update(instruction="Go.")),
+        "samples/val.jsonl:1: instruction is not repeat_idx",
+    ),
+    (
+        "id",
+        lambda out: _lines(out, "samples/test.jsonl", lambda rows: rows[0].update(sample_id="0" * 16)),
+        "samples/test.jsonl:1: sample_id 0000000000000000 does not match its content",
+    ),
+    (
+        "unique",
+        lambda out: _lines(out, "samples/train.jsonl", lambda rows: rows.append(dict(rows[0]))),
+        "occurs more than once",
+    ),
+    (
+        "triple",
+        lambda out: _lines(out, "samples/train.jsonl", lambda rows: rows.append(dict(rows[0]))),
+        "the same (instruction, target, destination) as an earlier sample",
+    ),
+    (
+        "rows",
+        lambda out: _lines(
+            out, "samples/train.jsonl", lambda rows: rows[0].update(target_region=rows[0]["destination_region"])
+        ),
+        "is outside the pair's target rows",
+    ),
+    (
+        "scores",
+        lambda out: _array(out, "scores", _a_later_score_higher),
+        "target regions are not in descending score order",
+    ),
+    (
+        "frame",
+        lambda out: _array(out, "frame", lambda a, pairs: a.__setitem__(pairs[0]["target_regions"][0], 1)),
+        "pairs.jsonl:1: regions/frame.npy rows",
+    ),
+    (
+        "frame value",
+        lambda out: _array(out, "frame", lambda a, pairs: a.__setitem__(0, 2)),
+        "regions/frame.npy: values other than 0 (target) and 1",
+    ),
+    (
+        "iou range",
+        lambda out: _array(out, "iou", lambda a, pairs: a.__setitem__(0, 1.5)),
+        "regions/iou.npy: IoU outside [0, 1]",
+    ),
+    (
+        "pair order",
+        lambda out: _lines(out, "pairs.jsonl", lambda rows: rows[0].update(pair_index=5)),
+        "pairs.jsonl:1: pair_index 5, expected 0",
+    ),
+    (
+        "one pair per placement",
+        lambda out: _lines(out, "pairs.jsonl", lambda rows: rows[1].update(episode=rows[0]["episode"])),
+        "placement 0 has 2 pairs",
+    ),
+    (
+        "tiling",
+        lambda out: _lines(
+            out,
+            "pairs.jsonl",
+            lambda rows: rows[-1].update(
+                destination_regions=[rows[-1]["destination_regions"][0], rows[-1]["destination_regions"][1] - 1]
+            ),
+        ),
+        "region ranges overlap or leave rows of regions/",
+    ),
+    (
+        "uncertain flag",
+        lambda out: _lines(out, "pairs.jsonl", lambda rows: rows[0].update(mask_uncertain=True)),
+        "pairs.jsonl:1: mask_uncertain True disagrees with mask_confidence 1.0",
+    ),
+    (
+        "uncertain kept",
+        lambda out: _lines(
+            out,
+            "pairs.jsonl",
+            lambda rows: rows[0].update(mask_method="estimated", mask_confidence=0.5, mask_uncertain=True),
+        ),
+        "pairs.jsonl:1: an uncertain mask (confidence 0.5) kept while mask.uncertain is 'reject'",
+    ),
+]
+
+
+@pytest.mark.parametrize(("rule", "edit", "message"), RULES, ids=[rule for rule, _, _ in RULES])
+def test_each_rule_the_build_enforces_is_checked(built_dataset, tmp_path, capsys, rule, edit, message):
+    out = corrupted(built_dataset, tmp_path / "OUT")
+    edit(out)
+    _rewrite_with_checksums(out)
+    code, text = validate(out, capsys)
+    assert code == 1 and message in text, text
