@@ -259,3 +259,25 @@ if __name__ == "__main__":
     else:
         _install_kill(sys.argv[1], int(sys.argv[2]))
     sys.exit(main(sys.argv[3:]))
+
+
+@pytest.mark.parametrize("command", [["synth", "--episodes", "2"], ["demo", "--episodes", "2"]])
+def test_a_file_size_limit_is_an_error_line_not_a_silent_kill(tmp_path, command):
+    """Under a user's own `ulimit -f` the command ends with one error line naming the file, exit status 1: CPython
+    ignores SIGXFSZ at start-up (whose default would kill the process without a word), so the write fails with
+    EFBIG, which the CLI reports; this pins that premise for every command that writes."""
+
+    def limit_only() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+    out = tmp_path / "out"
+    child = subprocess.run(
+        [sys.executable, "-m", "alfredfc.cli", command[0], "--out", str(out), *command[1:]],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        preexec_fn=limit_only,
+    )
+    assert child.returncode == 1, (child.returncode, child.stderr[-2000:])  # -25: killed by SIGXFSZ
+    last = child.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in child.stderr and f"{out}/" in last and ("File too large" in last or "space" in last), last
