@@ -42,3 +42,8 @@ def test_tests_mirror_the_package():
     top = {p.name for p in MODULES if p.parent == TESTS and p.name.startswith("test_")}
     whole_tool = ("cli", "docs", "layers", "packaging", "safety", "suite_rules")
     assert top <= {f"test_{name}.py" for name in whole_tool}
+
+
+def test_paths_come_from_helpers():
+    """A module's own ``Path(__file__)`` breaks when it moves between folders: REPO, TESTS and FIXTURES are helpers'."""
+    assert _offenders(r"Path\(__file__\)") == ["test_interrupt.py", "test_suite_rules.py"]

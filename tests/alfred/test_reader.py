@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import SHARED, VENDORED_JSON, lying_image, shared_marks
+from helpers import FIXTURES, SHARED, VENDORED_JSON, lying_image, shared_marks
 from PIL import Image
 
 from alfredfc.alfred.files import header_size
@@ -624,7 +624,7 @@ def test_load_frame(tmp_path):
         assert error.value.reason == reason and name in error.value.message
 
 
-REAL_FRAMES = sorted((Path(__file__).resolve().parent / "fixtures" / "alfred-real-frames").rglob("*.[jp][pn]g"))
+REAL_FRAMES = sorted((FIXTURES / "alfred-real-frames").rglob("*.[jp][pn]g"))
 
 
 def _pil_written(tmp_path: Path) -> list[Path]:
