@@ -1,6 +1,6 @@
 """What the paper reports about a trained model beyond accuracy: TP / TN / FP / FN counts per mode and per sample,
 and the significance of a difference between two models over their seeds; and what it does not report, the
-ranking of a true candidate pair (recall@k, MRR; scored by alfredfc.rank.rank_split).
+ranking of a true candidate pair (recall@k, MRR; scored by alfredfc.rank.rank_split), ties broken at random.
 
 The paper's counts (453 + 662 + 24 + 233 = 1372 = 2 x 686 test samples) are per mode, summed over the target and
 the destination mode; the baseline predicts only y, so it has per-sample counts alone.
@@ -92,21 +92,56 @@ RECALL_AT = (1, 5)
 RANKING_KEYS = (*(f"recall@{k}" for k in RECALL_AT), "mrr")
 
 
-def true_pair_rank(pair_probabilities: np.ndarray, true_pairs: np.ndarray) -> int | None:
-    """1 + how many pairs score above the best-scored true pair (``true_pairs``: a boolean [M, N]); None when the
-    scene has no true pair. A tie with the true pair counts in its favour."""
+@dataclass(frozen=True)
+class PairRank:
+    """Where the best-scored true pair of one scene ranks among all M x N pairs: ``above`` pairs score higher, and
+    ``tied_true`` true and ``tied_other`` other pairs share its score. Ties are broken at random: the rank is the
+    expected one of that draw (the first true pair among the tied ones), so an equal score never counts in the true
+    pair's favour; a model that gives every pair one score gets recall@1 = (true pairs) / (M x N)."""
+
+    above: int
+    tied_true: int = 1
+    tied_other: int = 0
+
+    def _positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """The ranks the true pair can take under a random order of the tied pairs, and their probabilities."""
+        n, t = self.tied_true + self.tied_other, self.tied_true
+        j = np.arange(1, self.tied_other + 2)  # position of the first true pair among the n tied ones
+        # P(first true at j) = C(n - j, t - 1) / C(n, t) = (t / n) prod_{i < j} (n - t - i + 1) / (n - i)
+        ratios = np.concatenate([[t / n], (n - t - j[:-1] + 1) / (n - j[:-1])])
+        return self.above + j, np.cumprod(ratios)
+
+    def recall_at(self, k: int) -> float:
+        ranks, chances = self._positions()
+        return float(chances[ranks <= k].sum())
+
+    def reciprocal(self) -> float:
+        ranks, chances = self._positions()
+        return float(np.sum(chances / ranks))
+
+
+def true_pair_rank(pair_probabilities: np.ndarray, true_pairs: np.ndarray) -> PairRank | None:
+    """The rank of the best-scored true pair (``true_pairs``: a boolean [M, N]) with its ties; None when the scene
+    has no true pair."""
     if not true_pairs.any():
         return None
-    return 1 + int(np.sum(pair_probabilities > pair_probabilities[true_pairs].max()))
+    best = pair_probabilities[true_pairs].max()
+    tied = pair_probabilities == best
+    return PairRank(
+        above=int(np.sum(pair_probabilities > best)),
+        tied_true=int(np.sum(tied & true_pairs)),
+        tied_other=int(np.sum(tied & ~true_pairs)),
+    )
 
 
-def ranking_metrics(ranks: list[int | None], seconds: list[float]) -> dict:
-    """recall@k and MRR over the scenes with a true pair; the scenes without one and the mean seconds per scene."""
+def ranking_metrics(ranks: list[PairRank | None], seconds: list[float]) -> dict:
+    """recall@k and MRR (expected over random tie-breaking) over the scenes with a true pair; the scenes without one
+    and the mean seconds per scene."""
     found = [r for r in ranks if r is not None]
-    metrics = {f"recall@{k}": float(np.mean([r <= k for r in found])) if found else None for k in RECALL_AT}
+    metrics = {f"recall@{k}": float(np.mean([r.recall_at(k) for r in found])) if found else None for k in RECALL_AT}
     return {
         **metrics,
-        "mrr": float(np.mean([1 / r for r in found])) if found else None,
+        "mrr": float(np.mean([r.reciprocal() for r in found])) if found else None,
         "scenes": len(found),
         "scenes_without_true_pair": len(ranks) - len(found),
         "seconds_per_scene": float(np.mean(seconds)) if seconds else None,

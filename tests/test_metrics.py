@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from alfredfc.metrics import (
+    PairRank,
     Prediction,
     confusion_counts,
     mean_confusion,
@@ -47,17 +48,38 @@ def test_rank_of_the_best_true_pair_recall_and_mrr():
     true = np.zeros_like(p, dtype=bool)
     assert true_pair_rank(p, true) is None  # no true pair: counted apart
     true[1, 1] = True
-    assert true_pair_rank(p, true) == 3  # 0.9 and 0.8 above it
+    assert true_pair_rank(p, true) == PairRank(above=2)  # 0.9 and 0.8 above it
     true[0, 2] = True
-    assert true_pair_rank(p, true) == 3  # the best-scored true pair counts: 0.7
+    assert true_pair_rank(p, true) == PairRank(above=2)  # the best-scored true pair counts: 0.7
     true[0, 0] = True
-    assert true_pair_rank(p, true) == 1
-    metrics = ranking_metrics([1, 3, 7, None], [0.1, 0.2, 0.3, 0.2])
+    assert true_pair_rank(p, true) == PairRank(above=0)
+    metrics = ranking_metrics([PairRank(0), PairRank(2), PairRank(6), None], [0.1, 0.2, 0.3, 0.2])
     assert metrics["recall@1"] == pytest.approx(1 / 3) and metrics["recall@5"] == pytest.approx(2 / 3)
     assert metrics["mrr"] == pytest.approx((1 + 1 / 3 + 1 / 7) / 3)
     assert metrics["scenes"] == 3 and metrics["scenes_without_true_pair"] == 1
     assert metrics["seconds_per_scene"] == pytest.approx(0.2)
     assert ranking_metrics([None], [])["mrr"] is None
+
+
+def test_a_tie_never_counts_in_the_true_pairs_favour():
+    """Equal scores rank the true pair as a random tie-break would: a constant-score model over 73 x 89 candidates
+    gets recall@1 = (true pairs) / (M x N), not 1.0; a tie at the top splits recall@1 between the tied pairs."""
+    rng = np.random.default_rng(0)
+    ranks = []
+    for _ in range(50):
+        true = np.zeros((73, 89), dtype=bool)
+        true[rng.integers(73), rng.integers(89)] = True
+        ranks.append(true_pair_rank(np.full((73, 89), 0.5, np.float32), true))
+    assert ranks[0] == PairRank(above=0, tied_true=1, tied_other=73 * 89 - 1)
+    metrics = ranking_metrics(ranks, [])
+    assert metrics["recall@1"] == pytest.approx(1 / (73 * 89)) and metrics["recall@5"] == pytest.approx(5 / (73 * 89))
+    assert metrics["mrr"] == pytest.approx(sum(1 / r for r in range(1, 73 * 89 + 1)) / (73 * 89))  # about 0.0014
+    assert metrics["recall@1"] < 0.05 and metrics["mrr"] < 0.05
+    two_true = true_pair_rank(np.ones((2, 2)), np.eye(2, dtype=bool))  # 2 true of 4 tied: the first true pair
+    assert two_true.recall_at(1) == pytest.approx(1 / 2) and two_true.recall_at(2) == pytest.approx(5 / 6)
+    assert two_true.reciprocal() == pytest.approx(1 / 2 + (1 / 3) / 2 + (1 / 6) / 3)
+    confident = np.float32([[1 / (1 + np.exp(-20.0)), 1 / (1 + np.exp(-30.0))]])  # float32 rounds both to 1.0
+    assert true_pair_rank(confident, np.array([[True, False]])).recall_at(1) == pytest.approx(1 / 2)
 
 
 def test_test_accuracy_per_task_type_in_the_comparison():

@@ -113,8 +113,8 @@ def test_rank_split_ranks_every_instruction_of_every_image_pair(kind, tmp_path):
             for instruction in pair["instructions"]:
                 ranking = rank_scene(model, tokenizer, instruction["text"], targets, destinations)
                 ranks.append(true_pair_rank(ranking.pair_probabilities, np.outer(*hits)))
-    assert result["mrr"] == pytest.approx(float(np.mean([1 / r for r in ranks])))
-    assert result["recall@5"] == pytest.approx(float(np.mean([r <= 5 for r in ranks])))
+    assert result["mrr"] == pytest.approx(float(np.mean([r.reciprocal() for r in ranks])))
+    assert result["recall@5"] == pytest.approx(float(np.mean([r.recall_at(5) for r in ranks])))
 
 
 @pytest.mark.slow
