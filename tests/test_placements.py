@@ -2,10 +2,10 @@
 
 The second extraction is written here, apart from the reader: plain loops over ``plan.low_actions``, the images'
 ``low_idx`` and masks decoded with numpy. It runs on the real files of ../shared/alfred (every valid_seen and
-valid_unseen trajectory of the six types: 471 placements, the test pool) and, when ``ALFREDFC_ALFRED_ALL`` names a
+valid_unseen trajectory of the six types: 474 placements, the test pool) and, when ``ALFREDFC_ALFRED_ALL`` names a
 json_2.1.0 folder of the whole of askforalfred/alfred ``data/json_2.1.0`` (commit f91f4c0c), on all 6,286
 trajectories of the six types:
-7,374 placements.
+7,408 placements (a movable-receptacle episode's pair: the movable receptacle taken to ``parent_target``).
 """
 
 import json
@@ -34,7 +34,7 @@ VALID = ("valid_seen", "valid_unseen")
 VALID_PLACEMENTS = {
     "pick_and_place_simple": 76,
     "pick_two_obj_and_place": 108,
-    "pick_and_place_with_movable_recep": 64,
+    "pick_and_place_with_movable_recep": 67,
     "pick_heat_then_place_in_recep": 76,
     "pick_cool_then_place_in_recep": 74,
     "pick_clean_then_place_in_recep": 73,
@@ -42,19 +42,22 @@ VALID_PLACEMENTS = {
 ALL_PLACEMENTS = {
     "pick_and_place_simple": 1088,
     "pick_two_obj_and_place": 2309,
-    "pick_and_place_with_movable_recep": 1021,
+    "pick_and_place_with_movable_recep": 1055,
     "pick_heat_then_place_in_recep": 994,
     "pick_cool_then_place_in_recep": 994,
     "pick_clean_then_place_in_recep": 968,
 }
-ALL_REJECTS = {"no_pickup_put_pair": 22 + 8 + 17, "target_in_movable_receptacle": 17}
+ALL_REJECTS = {"no_pickup_put_pair": 22 + 8}  # sliced targets cut where they lie: simple 22, pick two 8
 
 
 def second_extraction(traj_path: Path) -> list[dict]:
-    """Placements of one trajectory: per objectId of the target type, its first pickup and its last put."""
+    """Placements of one trajectory: per objectId of the carried type (the target, or the movable receptacle), its
+    first pickup and its last put."""
     data = json.loads(traj_path.read_text(encoding="utf-8"))
     pddl = data["pddl_params"]
     wanted = pddl["object_target"] + ("Sliced" if pddl["object_sliced"] else "")
+    if data["task_type"] == "pick_and_place_with_movable_recep":
+        wanted = pddl["mrecep_target"]
 
     def kind(object_id):
         parts = object_id.split("|")
@@ -155,16 +158,15 @@ def per_type(counts: Counter, splits=("train",) + VALID) -> dict:
 @needs_shared("alfred/json_2.1.0")
 def test_placements_of_the_real_valid_splits(tmp_path):
     placements, rejects = check_root(SHARED_ROOT, tmp_path)
-    assert per_type(placements, VALID) == VALID_PLACEMENTS and sum(VALID_PLACEMENTS.values()) == 471
-    # sliced targets cut where they lie (2 movable-receptacle, 2 pick-two episodes); a Spoon lying in its Cup
-    assert per_type(rejects, VALID) == {"no_pickup_put_pair": 4, "target_in_movable_receptacle": 1}
+    assert per_type(placements, VALID) == VALID_PLACEMENTS and sum(VALID_PLACEMENTS.values()) == 474
+    assert per_type(rejects, VALID) == {"no_pickup_put_pair": 2}  # two pick-two episodes whose slices are cut in place
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not (ALL_ROOT / "train").is_dir(), reason="ALFREDFC_ALFRED_ALL names no json_2.1.0 folder")
 def test_placements_of_every_real_trajectory(tmp_path):
     placements, rejects = check_root(ALL_ROOT, tmp_path)
-    assert per_type(placements) == ALL_PLACEMENTS and sum(ALL_PLACEMENTS.values()) == 7374
+    assert per_type(placements) == ALL_PLACEMENTS and sum(ALL_PLACEMENTS.values()) == 7408
     assert per_type(placements, VALID) == VALID_PLACEMENTS
     assert per_type(rejects) == ALL_REJECTS
 
@@ -176,25 +178,29 @@ def test_placements_of_the_vendored_real_files(tmp_path):
     assert per_type(placements) == {
         "pick_and_place_simple": 5,
         "pick_two_obj_and_place": 2,
-        "pick_and_place_with_movable_recep": 1,
+        "pick_and_place_with_movable_recep": 2,
         "pick_heat_then_place_in_recep": 1,
         "pick_cool_then_place_in_recep": 1,
         "pick_clean_then_place_in_recep": 1,
     }
-    assert per_type(rejects) == {"no_pickup_put_pair": 1, "target_in_movable_receptacle": 1}
+    assert per_type(rejects) == {"no_pickup_put_pair": 1}
     lines = [json.loads(line) for line in (tmp_path / "placements.jsonl").read_text().splitlines()]
     destinations = {
-        (line["episode"].split("-")[0].split("/")[1], line["placement"]): line["receptacle_type"]
+        (line["episode"].split("-")[0].split("/")[1], line["episode"].split("-")[1], line["placement"]): (
+            line["object_type"],
+            line["receptacle_type"],
+        )
         for line in lines
         if line["status"] == "ok" and "simple" not in line["episode"]
     }
-    assert destinations == {
-        ("pick_two_obj_and_place", 0): "GarbageCan",
-        ("pick_two_obj_and_place", 1): "GarbageCan",
-        ("pick_and_place_with_movable_recep", 0): "Cup",
-        ("pick_heat_then_place_in_recep", 0): "GarbageCan",
-        ("pick_cool_then_place_in_recep", 0): "StoveBurner",
-        ("pick_clean_then_place_in_recep", 0): "BathtubBasin",
+    assert destinations == {  # a movable-receptacle pair: the Cup taken to the final receptacle the goal names
+        ("pick_two_obj_and_place", "SoapBar", 0): ("SoapBar", "GarbageCan"),
+        ("pick_two_obj_and_place", "SoapBar", 1): ("SoapBar", "GarbageCan"),
+        ("pick_and_place_with_movable_recep", "ButterKnife", 0): ("Cup", "SinkBasin"),
+        ("pick_and_place_with_movable_recep", "Spoon", 0): ("Cup", "SinkBasin"),
+        ("pick_heat_then_place_in_recep", "Tomato", 0): ("Tomato", "GarbageCan"),
+        ("pick_cool_then_place_in_recep", "Pan", 0): ("Pan", "StoveBurner"),
+        ("pick_clean_then_place_in_recep", "DishSponge", 0): ("DishSponge", "BathtubBasin"),
     }
 
 

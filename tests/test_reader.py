@@ -46,7 +46,9 @@ def rect_rle(x1, y1, x2, y2):
     return [[row * 300 + x1, x2 - x1] for row in range(y1, y2)]
 
 
-def make_traj(interactions, sliced=False, target="Apple", parent="Desk", task_type="pick_and_place_simple", anns=2):
+def make_traj(
+    interactions, sliced=False, target="Apple", parent="Desk", task_type="pick_and_place_simple", anns=2, mrecep=""
+):
     """A trajectory with a MoveAhead (1 frame) between interactions; interactions own 15 frames (5 before, 10 after).
 
     ``interactions``: (action, objectId, receptacleObjectId or None, (x1, y1, x2, y2) mask rectangle)."""
@@ -77,7 +79,7 @@ def make_traj(interactions, sliced=False, target="Apple", parent="Desk", task_ty
             "object_sliced": sliced,
             "object_target": target,
             "parent_target": parent,
-            "mrecep_target": "",
+            "mrecep_target": mrecep,
             "toggle_target": "",
         },
         "plan": {"high_pddl": [], "low_actions": low_actions},
@@ -270,10 +272,14 @@ MUG, MUG2, MICROWAVE, PAN, COUNTER = (
 )
 
 
-def placements_of(tmp_path, sequence, task_type, target="Mug", parent="CounterTop"):
+def placements_of(tmp_path, sequence, task_type, target="Mug", parent="CounterTop", mrecep=""):
     rects = [(10 + 5 * k, 10 + 7 * k, 40 + 5 * k, 50 + 7 * k) for k in range(len(sequence))]
     traj = make_traj(
-        [(a, o, r, rect) for (a, o, r), rect in zip(sequence, rects)], target=target, parent=parent, task_type=task_type
+        [(a, o, r, rect) for (a, o, r), rect in zip(sequence, rects)],
+        target=target,
+        parent=parent,
+        task_type=task_type,
+        mrecep=mrecep,
     )
     task_dir = f"{task_type}-{target}-None-{parent}-307"
     path = write_traj(tmp_path, "train", task_dir, "trial_T0", traj)
@@ -286,7 +292,8 @@ def placements_of(tmp_path, sequence, task_type, target="Mug", parent="CounterTo
 
 def test_placements_of_the_new_task_types(tmp_path):
     """Heat: first pickup (where it lay) to the last put (not the Microwave); pick two: one placement per object in
-    the order of first pickup; movable receptacle: the put into the Pan, which is then carried on."""
+    the order of first pickup; movable receptacle: the Pan (the Mug in it) taken to the CounterTop, the final
+    receptacle its goal names."""
     heat = [
         ("PickupObject", MUG, None),
         ("PutObject", MUG, MICROWAVE),
@@ -310,15 +317,19 @@ def test_placements_of_the_new_task_types(tmp_path):
         ("PickupObject", PAN, None),
         ("PutObject", PAN, COUNTER),
     ]
-    found, _ = placements_of(tmp_path / "movable", movable, "pick_and_place_with_movable_recep")
-    assert [(f[0], f[1], f[2], f[4]) for f in found] == [(0, 0, 1, "Pan")]
+    found, rects = placements_of(tmp_path / "movable", movable, "pick_and_place_with_movable_recep", mrecep="Pan")
+    assert found == [(0, 2, 3, tuple(float(v) for v in rects[2]), "CounterTop")]
 
 
-def test_target_already_in_the_movable_receptacle_is_its_own_reject(tmp_path):
+def test_movable_receptacle_pair_is_the_receptacle_to_its_last_put(tmp_path):
+    """The Mug already in the Pan (only the Pan carried), and the Pan set down first and filled after: either way
+    the pair is the Pan from its first pickup to its last put, whatever is put into it after."""
     carried = [("PickupObject", PAN, None), ("PutObject", PAN, COUNTER)]
-    with pytest.raises(EpisodeError) as error:
-        placements_of(tmp_path, carried, "pick_and_place_with_movable_recep")
-    assert error.value.reason == "target_in_movable_receptacle" and "Pan" in error.value.message
+    found, rects = placements_of(tmp_path / "in", carried, "pick_and_place_with_movable_recep", mrecep="Pan")
+    assert found == [(0, 0, 1, tuple(float(v) for v in rects[0]), "CounterTop")]
+    filled_after = [*carried, ("PickupObject", MUG, None), ("PutObject", MUG, PAN)]
+    found, _ = placements_of(tmp_path / "after", filled_after, "pick_and_place_with_movable_recep", mrecep="Pan")
+    assert [(f[0], f[1], f[2], f[4]) for f in found] == [(0, 0, 1, "CounterTop")]
 
 
 def test_out_of_range_pickup_mask_is_bad_mask(tmp_path):

@@ -79,7 +79,7 @@ def test_manifest_command_reproduces_the_shipped_manifest(tmp_path, capsys):
     covered = [
         line for line in shipped if "/pick_and_place_simple-" in line or not line.startswith('{"episode": "train/')
     ]
-    assert len(shipped) == 7374 + 64 and len(covered) == 1088 + 22 + (471 - 76) + 5
+    assert len(shipped) == 7408 + 30 and len(covered) == 1088 + 22 + (474 - 76) + 2
     assert set(covered) <= set(made) <= set(shipped)
     assert [line for line in made if line in set(covered)] == covered  # in walk order
 
@@ -103,10 +103,11 @@ def test_scan_of_the_vendored_real_files_matches_the_shipped_manifest(capsys):
     assert len(report["manifest"]["missing"]) == 1110 - 6
     report = scan_json(capsys, "--alfred-root", str(VENDORED_ROOT), "--task-types", SIX_TYPES)
     counts = {split: (c["episodes"], c["pairs"], c["rejects"]) for split, c in report["splits"].items()}
-    # valid_seen: pick two (2 placements), movable receptacle (1, and one whose Spoon lies in the Cup), cool, clean
+    # valid_seen: pick two (2 placements), movable receptacle (2: each Cup taken to the SinkBasin, one with its
+    # Spoon already in it), cool, clean
     assert counts == {
         "train": (4, 3, {"no_pickup_put_pair": 1}),
-        "valid_seen": (6, 6, {"target_in_movable_receptacle": 1}),
+        "valid_seen": (6, 7, {}),
         "valid_unseen": (2, 2, {}),
     }
     assert report["manifest"]["matching"] == 12 and not report["manifest"]["modified"]

@@ -117,7 +117,7 @@ def test_alfred_root_stats_per_task_type(capsys):
     assert per_type == {
         "pick_and_place_simple": 5,
         "pick_two_obj_and_place": 2,
-        "pick_and_place_with_movable_recep": 1,
+        "pick_and_place_with_movable_recep": 2,  # each Cup to its SinkBasin, one with its Spoon already in it
         "pick_heat_then_place_in_recep": 1,
         "pick_cool_then_place_in_recep": 1,
         "pick_clean_then_place_in_recep": 1,
@@ -126,6 +126,6 @@ def test_alfred_root_stats_per_task_type(capsys):
     assert stats["task_types"]["pick_two_obj_and_place"]["instructions"] == 2 * len(
         json.loads(two.read_text())["turk_annotations"]["anns"]
     )
-    assert stats["text"]["image_pairs"] == 11
+    assert stats["text"]["image_pairs"] == 12
     assert main(["stats", "--alfred-root", str(vendored), "--task-types", six]) == 0
     assert "pick_heat_then_place_in_recep" in capsys.readouterr().out

@@ -42,8 +42,9 @@ def test_scan_finds_the_placements_of_each_type(six_type_root, tmp_path):
         assert count == (2 if task_type == "pick_two_obj_and_place" else 1), episode
     assert Counter(e.split("/")[1].split("-")[0] for e in per_episode) == dict.fromkeys(TASK_TYPES, 2)
     movable = [line for line in lines if "movable_recep" in line["episode"]]
-    for line in movable:  # the destination is the movable receptacle the object is put into
-        assert line["receptacle_type"] == line["episode"].split("/")[1].split("-")[2]
+    for line in movable:  # the pair is the movable receptacle taken to parent_target (the goal's final receptacle)
+        _task, _target, mrecep, parent = line["episode"].split("/")[1].split("-")[:4]
+        assert (line["object_type"], line["receptacle_type"]) == (mrecep, parent)
 
 
 def _type(object_id: str) -> str:

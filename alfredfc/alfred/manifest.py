@@ -3,7 +3,7 @@
 One JSON line per placement of a trajectory (alfred.pairs), or per trajectory without one: ``episode``,
 ``placement`` (null without one), ``alfred_split``, ``n_annotations``, ``status`` ('ok' = a usable placement, else the
 reason code) and ``sha256`` of its traj_data.json. The shipped manifest ``manifests/alfred-json_2.1.0-placements.jsonl``
-covers the train and valid trajectories of the six placement task types (6,286 files: 7,374 placements, 64 files
+covers the train and valid trajectories of the six placement task types (6,286 files: 7,408 placements, 30 files
 without one) of askforalfred/alfred ``data/json_2.1.0`` at commit f91f4c0c; it was made with
 ``alfredfc manifest --alfred-root ALFRED/json_2.1.0 --out manifests/alfred-json_2.1.0-placements.jsonl``. It holds
 sha256s and counts only, no ALFRED content.

@@ -1,18 +1,20 @@
 """The placements of an episode: which objects are fetched, where they go, and the two frames that show each.
 
 Rule (checked on all 6,286 real trajectories of the six placement task types, see ../shared/alfred/README.md): let T
-be ``object_target`` (+ 'Sliced' when ``object_sliced``). Every objectId of type T that is picked up and later put
-(while held: no other pickup between) is one placement, numbered 0, 1, ... in the order of its first pickup. Its
-before-grasp frame is the first image of that object's FIRST PickupObject block (the object where it lay:
-heat/cool/clean episodes pick it up again after the Microwave/Fridge/SinkBasin), its after-place frame the last
-image of its LAST PutObject block (after the final placement; never the episode's final frame, which a CloseObject
-after the put may follow); the boxes come from those two actions' masks. A pick_and_place_simple episode has at most
-one placement, and it is the pair of the rule the paper's build always used (its target is picked up and put once;
-sliced tasks first carry the knife elsewhere). pick_two_obj_and_place episodes have two, the others one: 7,374 on
-the real files. Episodes without any are 'no_pickup_put_pair' (sliced targets cut where they lie: no slice is
-carried), or 'target_in_movable_receptacle' (a movable-receptacle episode whose target already lies in the
-receptacle: only the receptacle is carried, and no interaction mask shows the target, so there is no target box to
-take).
+be the carried type: ``object_target`` (+ 'Sliced' when ``object_sliced``), or in a movable-receptacle episode
+``mrecep_target``. Every objectId of type T that is picked up and later put (while held: no other pickup between)
+is one placement, numbered 0, 1, ... in the order of its first pickup. Its before-grasp frame is the first image of
+that object's FIRST PickupObject block (the object where it lay: heat/cool/clean episodes pick it up again after
+the Microwave/Fridge/SinkBasin), its after-place frame the last image of its LAST PutObject block (after the final
+placement; never the episode's final frame, which a CloseObject after the put may follow); the boxes come from
+those two actions' masks. A pick_and_place_simple episode has at most one placement, and it is the pair of the rule
+the paper's build always used (its target is picked up and put once; sliced tasks first carry the knife
+elsewhere). pick_two_obj_and_place episodes have two, the others one: 7,408 on the real files. A
+movable-receptacle episode's goal names the final receptacle ("Place a glass with a fork in it on the table"), so
+its pair is the movable receptacle (the Cup, with the Fork in it or not yet) taken to ``parent_target``: in all
+1,055 real episodes of the type the last put onto ``parent_target`` is the movable receptacle's, and every one
+picks it up, so every one gives a pair. Episodes without any are 'no_pickup_put_pair' (sliced targets cut where they
+lie: no slice is carried).
 """
 
 from __future__ import annotations
@@ -23,11 +25,6 @@ from alfredfc.alfred.frames import frame_file_name
 from alfredfc.alfred.records import Episode, Interaction, PickPlacePair
 from alfredfc.alfred.rle import decode_rle, mask_box
 from alfredfc.errors import EpisodeError
-
-
-def target_type(episode: Episode) -> str:
-    return episode.object_target + ("Sliced" if episode.object_sliced else "")
-
 
 MOVABLE_RECEPTACLE_TASK = "pick_and_place_with_movable_recep"
 PICK_TWO_TASK = "pick_two_obj_and_place"  # "two X": both objects of the target type are its referents
@@ -40,6 +37,13 @@ PLACEMENT_TASK_TYPES = (
     "pick_cool_then_place_in_recep",
     "pick_clean_then_place_in_recep",
 )
+
+
+def target_type(episode: Episode) -> str:
+    """The carried object's type: the movable receptacle in its task type, else the (sliced) target."""
+    if episode.task_type == MOVABLE_RECEPTACLE_TASK:
+        return episode.mrecep_target
+    return episode.object_target + ("Sliced" if episode.object_sliced else "")
 
 
 def find_placements(episode: Episode, frames_dir: Path | None) -> tuple[PickPlacePair, ...]:
@@ -68,13 +72,6 @@ def find_placements(episode: Episode, frames_dir: Path | None) -> tuple[PickPlac
         return tuple(
             _pair(episode, pickup, put, frames_dir, placement, held)
             for placement, (pickup, put, held) in enumerate(placed)
-        )
-    carried = [i.object_type for i in episode.interactions if i.action == "PickupObject"]
-    if episode.task_type == MOVABLE_RECEPTACLE_TASK and not episode.object_sliced and not first_pickup and carried:
-        raise EpisodeError(
-            "target_in_movable_receptacle",
-            f"{episode.traj_path}: the {target} is never picked up: it lies in the {carried[0]} that is carried "
-            f"(no interaction mask shows the {target}, so there is no target box)",
         )
     raise EpisodeError(
         "no_pickup_put_pair",

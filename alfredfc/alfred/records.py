@@ -52,6 +52,7 @@ class Episode:
     traj_path: Path
     object_target: str
     parent_target: str
+    mrecep_target: str  # the movable receptacle of pick_and_place_with_movable_recep ('' in the other task types)
     object_sliced: bool
     image_names: tuple[str, ...]  # as listed in the JSON ('%09d.png')
     image_low_indices: tuple[int, ...]  # the low action each listed image belongs to (its block)
