@@ -73,7 +73,7 @@ def real_rows(real: Path) -> list[dict]:
             pair = by_put[put["put_low_idx"]]
             truth = cv2.imread(str(truth_dir / put["truth_mask"]), cv2.IMREAD_GRAYSCALE) > 127
             row = score(load_mask_inputs(pair, use_replay=False), truth)
-            row["replay_iou"], row["replay_error"] = None, "no_replay_files"
+            row["replay_iou"], row["replay_error"], row["replay_by"] = None, "no_replay_files", "id"
             with_replay = load_mask_inputs(pair)
             if with_replay.instance_mask is not None and "truth_mask_nearest" in put:
                 nearest = cv2.imread(str(truth_dir / put["truth_mask_nearest"]), cv2.IMREAD_GRAYSCALE) > 127
@@ -82,6 +82,8 @@ def real_rows(real: Path) -> list[dict]:
                     row["replay_iou"] = iou(replay_mask(replace(with_replay, also_masked_type=None)), nearest)
                 except EpisodeError as error:  # the replay's colour table lacks this object's id
                     row["replay_error"] = error.reason
+                    if with_replay.also_masked_type:  # pick two: the build's mask, by the pair's type
+                        row["replay_iou"], row["replay_by"] = iou(replay_mask(with_replay), nearest), "type"
             row["name"] = f"{trial_dir} {put['object_type']}->{put['receptacle_type']} (put {put['put_low_idx']})"
             rows.append(row)
     return rows
@@ -214,7 +216,11 @@ def main() -> None:
         means["real"] = kept_mean(rows, args.min_confidence)
         for row in rows:
             kept = "kept" if is_kept(row, args.min_confidence) else "REJECTED"
-            replay = f"{row['replay_iou']:.3f}" if row["replay_iou"] is not None else row["replay_error"]
+            replay = (
+                f"{row['replay_iou']:.3f} (by {row['replay_by']})"
+                if row["replay_iou"] is not None
+                else row["replay_error"]
+            )
             print(
                 f"real  {row['name']:90s} iou={row['iou']:.3f} confidence={row['confidence']:.2f} {kept:8s} "
                 f"still_visible={row['visible']:.2f} replay_iou={replay}"

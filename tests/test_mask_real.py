@@ -63,14 +63,16 @@ def test_vendored_real_placements_hold_their_measured_iou_and_the_wrong_one_is_u
 
 @needs_shared("alfred-real-pixels")
 def test_every_real_placement_kept_or_rejected_as_measured():
-    """7 placements: 6 kept at mean IoU 0.849 (measured), 1 rejected as uncertain; replay masks exact."""
+    """7 placements: 6 kept at mean IoU 0.849 (measured), 1 rejected as uncertain; replay masks exact, the first
+    pick-two placement's by its type (the replay keys its colour to the second bottle's id)."""
     rows = _bench().real_rows(SHARED_REAL)
     kept = [row for row in rows if row["found"] and row["confidence"] >= MIN_CONFIDENCE]
     assert len(rows) == 7 and len(kept) >= 6
     assert np.mean([row["iou"] for row in kept]) >= 0.849 - MARGIN
     assert not [row["name"] for row in kept if row["visible"] > 0.5]
     replayed = [row["replay_iou"] for row in rows if row["replay_iou"] is not None]
-    assert len(replayed) == 6 and all(value == 1.0 for value in replayed)
+    assert len(replayed) == 7 and all(value == 1.0 for value in replayed)
+    assert [row["replay_by"] for row in rows if row["replay_error"] == "mask_not_found"] == ["type"]
 
 
 def _build(root: Path, out: Path, *extra: str) -> int:

@@ -74,7 +74,7 @@ def test_the_other_spray_bottle_is_never_a_clear_miss_of_the_target():
 
 @needs_shared("alfred-real-pixels/full_2.1.0")
 def test_the_second_placement_hides_the_first_bottle_on_the_counter_too():
-    first, second = _placements()
+    second = _placements()[1]
     replay = read_replay(second.episode.episode_dir)
     after = ReplayFiles(read_instance_mask(replay.after(second.put.low_idx)), replay.color_to_object_id)
     ids = instance_ids(after)
@@ -84,4 +84,21 @@ def test_the_second_placement_hides_the_first_bottle_on_the_counter_too():
     masked = mask_placed_object(load_mask_inputs(second))
     for pixels in bottles.values():
         assert pixels.sum() > 1000 and masked.object_mask[pixels].all() and not masked.image[pixels].any()
-    assert not load_mask_inputs(first).also_masked_type  # the first placement has nothing on the counter yet
+
+
+@needs_shared("alfred-real-pixels/full_2.1.0")
+def test_the_first_placement_masks_its_bottle_though_the_replay_keys_its_colour_to_the_second_id():
+    """The replay's one colour table keys the placed bottle's colour to the second bottle's id (both puts' after-place
+    frames give their placed bottle that colour), so by the trajectory's id the first bottle has no colour: the
+    replay mask takes the pair's type, and the first placement builds."""
+    first, second = _placements()
+    replay = read_replay(first.episode.episode_dir)
+    assert first.put.object_id not in replay.color_to_object_id.values()
+    after = ReplayFiles(read_instance_mask(replay.after(first.put.low_idx)), replay.color_to_object_id)
+    ids = instance_ids(after)
+    names = [after.color_to_object_id[c] for c in sorted(after.color_to_object_id)]
+    shown = {names[i]: ids == i for i in np.unique(ids[ids >= 0]) if names[i].startswith("SprayBottle")}
+    assert set(shown) == {second.put.object_id}  # the first bottle, on the counter, by the colour keyed to the second
+    masked = mask_placed_object(load_mask_inputs(first))
+    assert masked.method == "replay" and masked.object_mask[shown[second.put.object_id]].all()
+    assert 1000 < masked.object_mask.sum() < 1400 and not masked.image[masked.object_mask].any()

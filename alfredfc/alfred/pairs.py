@@ -79,25 +79,6 @@ def find_placements(episode: Episode, frames_dir: Path | None) -> tuple[PickPlac
     )
 
 
-def placed_before(pair: PickPlacePair) -> tuple[str, ...]:
-    """In a pick-two episode, the objects of the pair's type put before its PutObject (the first "X" of "two X",
-    already on the receptacle in the after-place frame); () for every other task type."""
-    if pair.episode.task_type != PICK_TWO_TASK:
-        return ()
-    earlier = []
-    for interaction in pair.episode.interactions:
-        if interaction.low_idx >= pair.put.low_idx:
-            break
-        if (
-            interaction.action == "PutObject"
-            and interaction.object_type == pair.object_type
-            and interaction.object_id != pair.put.object_id
-            and interaction.object_id not in earlier
-        ):
-            earlier.append(interaction.object_id)
-    return tuple(earlier)
-
-
 def placement_pairs(episode: Episode, frames_dir: Path | None) -> list[PickPlacePair]:
     """Every placement of the plan (any object type), in plan order: what bench_mask scores."""
     return [

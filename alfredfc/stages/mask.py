@@ -12,10 +12,12 @@ Two ways to find them:
 - ``estimated``: from the raw frames and the two interaction masks, with a measured confidence
   (``stages/mask_estimate.py``: each rule and what the real AI2-THOR frames showed).
 
-In a pick-two episode's second placement the first object of the type already sits on the receptacle; a replay
-mask fills every object of that type too (``MaskInputs.also_masked_type``: by type, since a replay's object ids need
-not be the trajectory's, ``stages/oracle.py referent_boxes``); the estimate cannot (it knows only the object whose
-interaction masks it reads), so that object stays visible: DATASHEET.md "ALFRED-fc+".
+In a pick-two episode a replay mask fills every object of the pair's type, the placed one included
+(``MaskInputs.also_masked_type``): in the second placement the first object already sits on the receptacle, and a
+replay's object ids need not be the trajectory's (``stages/oracle.py referent_boxes``; the real pick-two replays
+give the first placement's object the colour keyed to the second's id, so by id it has none). The estimate cannot
+(it knows only the object whose interaction masks it reads), so the first object stays visible in the second
+placement: DATASHEET.md "ALFRED-fc+".
 
 What the stage reads is ``stages/mask_inputs.py``; how the pixels are filled, ``stages/mask_fill.py``. An estimate's
 confidence is recorded rounded to ``CONFIDENCE_DIGITS``, and ``is_uncertain`` is the one rule, applied to that
@@ -92,7 +94,11 @@ def replay_mask(inputs: MaskInputs) -> np.ndarray:
     """
     if inputs.color_to_object_id is None or inputs.placed_object_id is None:
         raise ValueError(f"{inputs.source}: an instance mask needs color_to_object_id and placed_object_id")
-    colors = [color for color, object_id in inputs.color_to_object_id.items() if object_id == inputs.placed_object_id]
+    colors = [
+        color
+        for color, object_id in inputs.color_to_object_id.items()
+        if object_id == inputs.placed_object_id or object_type(object_id) == inputs.also_masked_type
+    ]  # pick two: every "X", the placed one by its type too
     if not colors:
         raise EpisodeError(
             "mask_not_found", f"{inputs.source}: no instance colour has objectID {inputs.placed_object_id}"
@@ -102,15 +108,6 @@ def replay_mask(inputs: MaskInputs) -> np.ndarray:
     if instance.shape[:2] != (height, width):
         instance = cv2.resize(instance, (width, height), interpolation=cv2.INTER_NEAREST)
     mask = _colour_pixels(instance, colors)
-    if inputs.also_masked_type is not None:  # pick two: the first "X" sits on the receptacle too
-        mask |= _colour_pixels(
-            instance,
-            [
-                c
-                for c, object_id in inputs.color_to_object_id.items()
-                if object_type(object_id) == inputs.also_masked_type
-            ],
-        )
     if inputs.receptacle_id is not None:
         shown = [c for c, object_id in inputs.color_to_object_id.items() if object_id == inputs.receptacle_id]
         if not _colour_pixels(instance, shown).any():

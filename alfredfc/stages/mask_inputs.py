@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from alfredfc.alfred.frames import frame_path, load_frame
-from alfredfc.alfred.pairs import placed_before
+from alfredfc.alfred.pairs import PICK_TWO_TASK
 from alfredfc.alfred.records import PickPlacePair
 from alfredfc.alfred.replay import Replay, read_instance_mask, read_replay
 from alfredfc.alfred.rle import decode_rle
@@ -28,7 +28,8 @@ class MaskInputs:
     color_to_object_id: dict[tuple[int, int, int], str] | None = None
     placed_object_id: str | None = None  # the PutObject's objectId
     receptacle_id: str | None = None  # its receptacleObjectId: shown by the frame's instance mask when it fits
-    # pick two, second placement: the type whose other object sits on the receptacle too (a replay mask fills it)
+    # pick two: the pair's type, every object of which a replay mask fills (the placed one by type too: a replay's
+    # ids need not be the trajectory's; in the second placement the first object sits on the receptacle as well)
     also_masked_type: str | None = None
     replay: Replay | None = None  # the episode's replay outputs, when the instance mask came from them
     source: str = ""  # what these frames are (episode or file), for error messages
@@ -55,7 +56,7 @@ def load_mask_inputs(pair: PickPlacePair, use_replay: bool = True) -> MaskInputs
         color_to_object_id=replay.color_to_object_id if replay else None,
         placed_object_id=pair.put.object_id,
         receptacle_id=pair.put.receptacle_id,
-        also_masked_type=pair.object_type if placed_before(pair) else None,
+        also_masked_type=pair.object_type if episode.task_type == PICK_TWO_TASK else None,
         replay=replay,
         source=str(replay.after(pair.put.low_idx) if replay else episode.episode_dir),
     )
