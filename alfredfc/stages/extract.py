@@ -10,14 +10,20 @@ import cv2
 import numpy as np
 
 from alfredfc.alfred.frames import frame_path, load_frame
-from alfredfc.alfred.records import PickPlacePair
+from alfredfc.alfred.records import Box, PickPlacePair
+from alfredfc.alfred.rle import mask_box
 from alfredfc.alfred.walk import EpisodeScan
+from alfredfc.boxes import box_iou
 from alfredfc.errors import EpisodeError, MaskUncertain
 from alfredfc.recipe.build import MaskConfig, RegionsConfig
 from alfredfc.stages import oracle
-from alfredfc.stages.mask import mask_placed_object
-from alfredfc.stages.mask_inputs import load_mask_inputs
+from alfredfc.stages.mask import after_place_receptacle, mask_placed_object
+from alfredfc.stages.mask_inputs import MaskInputs, load_mask_inputs
 from alfredfc.stages.rejects import reject_line
+
+# below this box IoU with the receptacle in the after-place replay mask, the PutObject mask's box is not the
+# destination frame's ground truth (issue 32; DATASHEET.md "Known deviations": every real placement measured >= 0.98)
+DESTINATION_BOX_MIN_IOU = 0.9
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,6 +38,7 @@ class ExtractedPair:
     mask_uncertain: bool  # by the one rule (is_uncertain): kept only with mask.uncertain = "keep"
     oracle_boxes: tuple | None  # ((target boxes, classes), (destination boxes, classes)) for the oracle
     referent_boxes: list | None  # pick two, replayed: the target type's other object(s) in the target frame
+    destination_box: Box  # the destination frame's ground truth (destination_truth)
 
 
 def extract_or_reject(
@@ -90,4 +97,17 @@ def extract_pair(
         uncertain,
         oracle_boxes,
         oracle.referent_boxes(pair, inputs.replay, regions.oracle_min_area),
+        destination_truth(pair, inputs),
     )
+
+
+def destination_truth(pair: PickPlacePair, inputs: MaskInputs) -> Box:
+    """The PutObject mask's box, recorded on the frame before the put; where a replay mask shows the receptacle in
+    the after-place frame and the two boxes overlap at IoU < DESTINATION_BOX_MIN_IOU, the after-place box."""
+    pixels = after_place_receptacle(inputs)
+    if pixels is None:
+        return pair.destination_box
+    after = mask_box(pixels)
+    if box_iou(np.asarray([pair.destination_box]), np.asarray([after]))[0, 0] >= DESTINATION_BOX_MIN_IOU:
+        return pair.destination_box
+    return after

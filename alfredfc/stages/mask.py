@@ -103,10 +103,7 @@ def replay_mask(inputs: MaskInputs) -> np.ndarray:
         raise EpisodeError(
             "mask_not_found", f"{inputs.source}: no instance colour has objectID {inputs.placed_object_id}"
         )
-    height, width = inputs.after_place.shape[:2]
-    instance = inputs.instance_mask
-    if instance.shape[:2] != (height, width):
-        instance = cv2.resize(instance, (width, height), interpolation=cv2.INTER_NEAREST)
+    instance = _at_frame_size(inputs)
     mask = _colour_pixels(instance, colors)
     if inputs.receptacle_id is not None:
         shown = [c for c, object_id in inputs.color_to_object_id.items() if object_id == inputs.receptacle_id]
@@ -117,6 +114,25 @@ def replay_mask(inputs: MaskInputs) -> np.ndarray:
                 f"{inputs.receptacle_id} (not this frame's instance mask?)",
             )
     return mask
+
+
+def after_place_receptacle(inputs: MaskInputs) -> np.ndarray | None:
+    """The receptacle's pixels in the after-place frame's instance mask (by its id), None without a replay or where
+    none shows: the destination frame's own view of it, where the PutObject mask was recorded on the frame before
+    the put, part of it hidden by the held object."""
+    if inputs.instance_mask is None or inputs.color_to_object_id is None or inputs.receptacle_id is None:
+        return None
+    colors = [c for c, object_id in inputs.color_to_object_id.items() if object_id == inputs.receptacle_id]
+    pixels = _colour_pixels(_at_frame_size(inputs), colors)
+    return pixels if pixels.any() else None
+
+
+def _at_frame_size(inputs: MaskInputs) -> np.ndarray:
+    height, width = inputs.after_place.shape[:2]
+    instance = inputs.instance_mask
+    if instance.shape[:2] != (height, width):
+        instance = cv2.resize(instance, (width, height), interpolation=cv2.INTER_NEAREST)
+    return instance
 
 
 def _colour_pixels(instance: np.ndarray, colors) -> np.ndarray:

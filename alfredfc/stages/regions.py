@@ -61,7 +61,7 @@ def make_chunk(
         target_regions, destination_regions = regions[2 * slot], regions[2 * slot + 1]
         for frame, frame_regions, truth in (
             (FRAMES.index("target"), target_regions, scan.pair.target_box),
-            (FRAMES.index("destination"), destination_regions, scan.pair.destination_box),
+            (FRAMES.index("destination"), destination_regions, pair.destination_box),
         ):
             n = len(frame_regions.boxes)
             arrays["features"].append(frame_regions.features)
@@ -99,7 +99,7 @@ def _pair_entry(scan: EpisodeScan, extracted: ExtractedPair, n_target: int, n_de
         "destination_image": pair.destination_image,
         "target_source": str(frame_path(pair.episode, pair.target_image_index)),
         "target_box": [float(v) for v in pair.target_box],
-        "destination_box": [float(v) for v in pair.destination_box],
+        "destination_box": [float(v) for v in extracted.destination_box],
         "mask_method": extracted.mask_method,
         "mask_confidence": extracted.mask_confidence,
         "mask_uncertain": extracted.mask_uncertain,
