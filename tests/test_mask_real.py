@@ -172,10 +172,12 @@ def test_an_unknown_uncertain_policy_is_a_clear_error(tmp_path, capsys):
 @pytest.mark.slow
 @needs_shared("alfred-real-pixels")
 def test_replay_files_beside_real_frames_give_replay_masks(tmp_path):
-    """With ALFRED's replay outputs (here from the shared real trials) the build's mask is exact."""
+    """With ALFRED's replay outputs (here from the shared real trials) the build's mask is exact, for all 4 pairs: the
+    first pick-two placement too (its bottle's colour is keyed to the other bottle's id; found by type, issue 32)."""
     root = tmp_path / "root"
     shutil.copytree(SHARED_REAL / "full_2.1.0", root / "full_2.1.0")
     out = tmp_path / "out"
     assert _build(root, out) == 0
     pairs = read_jsonl(out / "pairs.jsonl")
-    assert len(pairs) == 3 and all(p["mask_method"] == "replay" and p["mask_confidence"] == 1.0 for p in pairs)
+    assert len(pairs) == 4 and all(p["mask_method"] == "replay" and p["mask_confidence"] == 1.0 for p in pairs)
+    assert sorted(p["placement"] for p in pairs if "pick_two" in p["episode"]) == [0, 1]
