@@ -63,14 +63,16 @@ def test_vendored_real_placements_hold_their_measured_iou_and_the_wrong_one_is_u
 
 @needs_shared("alfred-real-pixels")
 def test_every_real_placement_kept_or_rejected_as_measured():
-    """7 placements: 6 kept at mean IoU 0.849 (measured), 1 rejected as uncertain; replay masks exact."""
+    """7 placements: 6 kept at mean IoU 0.849 (measured), 1 rejected as uncertain; replay masks exact, the first
+    pick-two placement's by its type (the replay keys its colour to the second bottle's id)."""
     rows = _bench().real_rows(SHARED_REAL)
     kept = [row for row in rows if row["found"] and row["confidence"] >= MIN_CONFIDENCE]
     assert len(rows) == 7 and len(kept) >= 6
     assert np.mean([row["iou"] for row in kept]) >= 0.849 - MARGIN
     assert not [row["name"] for row in kept if row["visible"] > 0.5]
     replayed = [row["replay_iou"] for row in rows if row["replay_iou"] is not None]
-    assert len(replayed) == 6 and all(value == 1.0 for value in replayed)
+    assert len(replayed) == 7 and all(value == 1.0 for value in replayed)
+    assert [row["replay_by"] for row in rows if row["replay_error"] == "mask_not_found"] == ["type"]
 
 
 def _build(root: Path, out: Path, *extra: str) -> int:
@@ -170,10 +172,12 @@ def test_an_unknown_uncertain_policy_is_a_clear_error(tmp_path, capsys):
 @pytest.mark.slow
 @needs_shared("alfred-real-pixels")
 def test_replay_files_beside_real_frames_give_replay_masks(tmp_path):
-    """With ALFRED's replay outputs (here from the shared real trials) the build's mask is exact."""
+    """With ALFRED's replay outputs (here from the shared real trials) the build's mask is exact, for all 4 pairs: the
+    first pick-two placement too (its bottle's colour is keyed to the other bottle's id; found by type, issue 32)."""
     root = tmp_path / "root"
     shutil.copytree(SHARED_REAL / "full_2.1.0", root / "full_2.1.0")
     out = tmp_path / "out"
     assert _build(root, out) == 0
     pairs = read_jsonl(out / "pairs.jsonl")
-    assert len(pairs) == 3 and all(p["mask_method"] == "replay" and p["mask_confidence"] == 1.0 for p in pairs)
+    assert len(pairs) == 4 and all(p["mask_method"] == "replay" and p["mask_confidence"] == 1.0 for p in pairs)
+    assert sorted(p["placement"] for p in pairs if "pick_two" in p["episode"]) == [0, 1]
