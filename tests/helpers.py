@@ -7,6 +7,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import html.parser
+import json
 import struct
 import zlib
 from pathlib import Path
@@ -344,3 +345,81 @@ def lying_image(data: bytes, width: int, height: int) -> bytes:
         return data[:12] + header + struct.pack(">I", zlib.crc32(header)) + data[33:]
     sof = data.index(b"\xff\xc0")
     return data[: sof + 5] + struct.pack(">HH", height, width) + data[sof + 9 :]
+
+
+# ---------------------------------------------------------------- synthetic trajectories in ALFRED's schema
+
+APPLE, KNIFE, DESK, FRIDGE = (
+    "Apple|+01.00|+00.90|-02.00",
+    "ButterKnife|+00.50|+00.90|-01.00",
+    "Desk|-00.87|-00.01|-02.44",
+    "Fridge|+02.00|+00.00|-03.00",
+)
+SLICE = APPLE + "|AppleSliced_3"
+SIMPLE = [("PickupObject", APPLE, None, (10, 20, 30, 40)), ("PutObject", APPLE, DESK, (50, 60, 120, 90))]
+
+
+def rect_rle(x1, y1, x2, y2):
+    """Runs of the rectangle columns x1..x2-1, rows y1..y2-1 (one run per row)."""
+    return [[row * 300 + x1, x2 - x1] for row in range(y1, y2)]
+
+
+def make_traj(
+    interactions, sliced=False, target="Apple", parent="Desk", task_type="pick_and_place_simple", anns=2, mrecep=""
+):
+    """A trajectory with a MoveAhead (1 frame) between interactions; interactions own 15 frames (5 before, 10 after).
+
+    ``interactions``: (action, objectId, receptacleObjectId or None, (x1, y1, x2, y2) mask rectangle)."""
+    low_actions, low_counts = [], []
+    for action, object_id, receptacle_id, rect in interactions:
+        low_actions.append(
+            {
+                "api_action": {"action": "MoveAhead"},
+                "discrete_action": {"action": "MoveAhead_25", "args": {}},
+                "high_idx": 0,
+            }
+        )
+        low_counts.append(1)
+        api = {"action": action, "objectId": object_id}
+        if receptacle_id:
+            api["receptacleObjectId"] = receptacle_id
+        x1, y1, x2, y2 = rect
+        args = {"bbox": [x1, y1 + 1, x2 - 1, y2], "mask": rect_rle(*rect), "point": [(x1 + x2) // 2, (y1 + y2) // 2]}
+        low_actions.append({"api_action": api, "discrete_action": {"action": action, "args": args}, "high_idx": 1})
+        low_counts.append(15)
+    images = [
+        {"high_idx": 0, "image_name": "%09d.png" % k, "low_idx": low}
+        for k, low in enumerate(low for low, count in enumerate(low_counts) for _ in range(count))
+    ]
+    return {
+        "images": images,
+        "pddl_params": {
+            "object_sliced": sliced,
+            "object_target": target,
+            "parent_target": parent,
+            "mrecep_target": mrecep,
+            "toggle_target": "",
+        },
+        "plan": {"high_pddl": [], "low_actions": low_actions},
+        "scene": {"scene_num": 307, "floor_plan": "FloorPlan307"},
+        "task_id": "trial_T0",
+        "task_type": task_type,
+        "turk_annotations": {
+            "anns": [
+                {
+                    "assignment_id": "a",
+                    "task_desc": f"move the apple {k}",
+                    "high_descs": ["go", "take"],
+                    "votes": [1, 1],
+                }
+                for k in range(anns)
+            ]
+        },
+    }
+
+
+def write_traj(root, split, task_dir, trial_dir, traj):
+    path = Path(root) / split / task_dir / trial_dir / "traj_data.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(traj if isinstance(traj, str) else json.dumps(traj))
+    return path
