@@ -8,6 +8,7 @@ import base64
 import dataclasses
 import html.parser
 import json
+import os
 import struct
 import zlib
 from pathlib import Path
@@ -16,6 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
+from alfredfc.alfred.walk import EpisodeScan, walk_episodes
 from alfredfc.boxes import box_geometry, box_iou
 from alfredfc.dataset.format import (
     FORMAT_VERSION,
@@ -29,6 +31,7 @@ from alfredfc.dataset.format import (
 )
 from alfredfc.dataset.io import (
     file_checksums,
+    read_jsonl,
     write_bytes_atomic,
     write_json_atomic,
     write_jsonl_atomic,
@@ -423,3 +426,31 @@ def write_traj(root, split, task_dir, trial_dir, traj):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(traj if isinstance(traj, str) else json.dumps(traj))
     return path
+
+
+# ---------------------------------------------------------------- planted faults: an episode's files
+
+
+def raw_frame(scan: EpisodeScan, index: int) -> Path:
+    return scan.traj_path.parent / "raw_images" / f"{index:09d}.jpg"
+
+
+def augmented_traj(scan: EpisodeScan) -> Path:
+    return scan.traj_path.parent / "augmented_traj_data.json"
+
+
+def assert_every_episode_accounted_for(root: Path, out: Path, splits) -> None:
+    """Each episode folder of ``root`` is in exactly one of pairs.jsonl and the scan/extract rejects."""
+    folders = [s.episode_id for s in walk_episodes(root, splits, check_frames=False)]
+    pairs = [p["episode"] for p in read_jsonl(out / "pairs.jsonl")]
+    rejects = [r["episode"] for r in read_jsonl(out / "rejects.jsonl") if r["stage"] in ("scan", "extract")]
+    assert sorted(pairs + rejects) == sorted(folders)
+
+
+def cli_environment() -> dict:
+    """The environment of an ``alfredfc`` subprocess: this checkout first on the path, two threads."""
+    return {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+        "OMP_NUM_THREADS": "2",
+    }

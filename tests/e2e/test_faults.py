@@ -1,32 +1,34 @@
 """Bad inputs: a root with one fault planted in each of many episodes builds, rejects exactly those episodes with
 the right reason and a message naming the file, and gives the other episodes byte for byte what a build of the
-root without them gives; every episode folder ends in exactly one of pairs.jsonl and rejects.jsonl. Faults of the
-build's own use (limits, the output folder, two writers, Ctrl-C) and of finished datasets under split and merge
-are refusals with one line and a non-zero exit."""
+root without them gives; every episode folder ends in exactly one of pairs.jsonl and rejects.jsonl."""
 
 from __future__ import annotations
 
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from helpers import REPO, SYNTH_SEED, build_args, lying_image
+from helpers import (
+    SYNTH_SEED,
+    assert_every_episode_accounted_for,
+    augmented_traj,
+    build_args,
+    cli_environment,
+    lying_image,
+    raw_frame,
+)
 
 from alfredfc.alfred.types import ALL_SPLITS
 from alfredfc.alfred.walk import EpisodeScan, walk_episodes
 from alfredfc.cli import main
-from alfredfc.dataset.format import WORK, signed_files
-from alfredfc.dataset.io import file_checksums, read_jsonl, sha256_file, write_json_atomic
+from alfredfc.dataset.io import read_jsonl, sha256_file
 from alfredfc.names import is_utf8, printable
-from alfredfc.stages.outdir import output_lock
 
 FAULT_EPISODES = 64  # one fault per episode, 7 kept usable
 
@@ -51,16 +53,8 @@ def _edit_json(scan: EpisodeScan, edit, ascii_only: bool = False) -> None:
     scan.traj_path.write_text(json.dumps(data, ensure_ascii=ascii_only), encoding="utf-8")
 
 
-def _frame(scan: EpisodeScan, index: int) -> Path:
-    return scan.traj_path.parent / "raw_images" / f"{index:09d}.jpg"
-
-
 def _instance_mask(scan: EpisodeScan) -> Path:
     return scan.traj_path.parent / "instance_masks" / f"{scan.pair.destination_image_index:09d}.png"
-
-
-def _augmented(scan: EpisodeScan) -> Path:
-    return scan.traj_path.parent / "augmented_traj_data.json"
 
 
 def _replace(path: Path, kind: str) -> None:
@@ -103,11 +97,11 @@ def _set_run(action: str, runs: list) -> callable:
 
 
 def _colour_key_past_255(scan: EpisodeScan) -> None:
-    data = json.loads(_augmented(scan).read_bytes())
+    data = json.loads(augmented_traj(scan).read_bytes())
     table = data["scene"]["color_to_object_type"]
     key = next(iter(table))
     table["(256, 0, 0)"] = table.pop(key)
-    _augmented(scan).write_text(json.dumps(data))
+    augmented_traj(scan).write_text(json.dumps(data))
 
 
 def _as_png(path: Path, change, claimed: tuple[int, int] | None = None) -> None:
@@ -148,7 +142,7 @@ def _put_without_pickup(data: dict) -> None:
 
 
 def _resized_frame(scan: EpisodeScan, width: int, height: int) -> None:
-    _resize_image(_frame(scan, scan.pair.target_image_index), width, height)
+    _resize_image(raw_frame(scan, scan.pair.target_image_index), width, height)
 
 
 def _resize_image(path: Path, width: int, height: int) -> None:
@@ -170,10 +164,10 @@ FAULTS = {
     "wrong_type": (lambda s: _edit_json(s, lambda d: d["scene"].update(scene_num="fourteen")), "bad_value"),
     "mask_past_the_frame": (lambda s: _edit_json(s, _mask_past_the_frame), "bad_mask"),
     "put_without_pickup": (lambda s: _edit_json(s, _put_without_pickup), "no_pickup_put_pair"),
-    "missing_frame": (lambda s: _frame(s, s.pair.destination_image_index).unlink(), "missing_frame"),
-    "zero_byte_jpeg": (lambda s: _frame(s, s.pair.target_image_index).write_bytes(b""), "bad_frame"),
+    "missing_frame": (lambda s: raw_frame(s, s.pair.destination_image_index).unlink(), "missing_frame"),
+    "zero_byte_jpeg": (lambda s: raw_frame(s, s.pair.target_image_index).write_bytes(b""), "bad_frame"),
     "corrupt_jpeg": (
-        lambda s: _frame(s, s.pair.target_image_index).write_bytes(b"\xff\xd8\xff" + bytes(500)),
+        lambda s: raw_frame(s, s.pair.target_image_index).write_bytes(b"\xff\xd8\xff" + bytes(500)),
         "bad_frame",
     ),
     "non_square_frame": (lambda s: _resized_frame(s, 600, 400), "bad_frame_size"),
@@ -181,7 +175,7 @@ FAULTS = {
     "missing_annotations": (lambda s: _edit_json(s, lambda d: d.pop("turk_annotations")), "missing_key"),
     "unreadable_file": (_unreadable, "unreadable"),
     # found only when the extract stage reads the frames and replay masks beyond the pair's two frames
-    "missing_put_frame": (lambda s: _frame(s, s.pair.put.first_image).unlink(), "missing_frame"),
+    "missing_put_frame": (lambda s: raw_frame(s, s.pair.put.first_image).unlink(), "missing_frame"),
     "corrupt_instance_mask": (
         lambda s: (s.traj_path.parent / "instance_masks" / f"{s.pair.destination_image_index:09d}.png").write_bytes(
             b"not a png"
@@ -198,18 +192,27 @@ FAULTS = {
     "json_is_a_fifo": (lambda s: _replace(s.traj_path, "fifo"), "unreadable"),
     "json_is_a_dangling_symlink": (lambda s: _replace(s.traj_path, "dangling"), "unreadable"),
     "empty_json": (lambda s: s.traj_path.write_bytes(b""), "bad_json"),
-    "frame_is_a_directory": (lambda s: _replace(_frame(s, s.pair.destination_image_index), "directory"), "bad_frame"),
-    "frame_is_a_fifo": (lambda s: _replace(_frame(s, s.pair.target_image_index), "fifo"), "bad_frame"),
-    "frame_is_a_dangling_symlink": (lambda s: _replace(_frame(s, s.pair.target_image_index), "dangling"), "bad_frame"),
+    "frame_is_a_directory": (
+        lambda s: _replace(raw_frame(s, s.pair.destination_image_index), "directory"),
+        "bad_frame",
+    ),
+    "frame_is_a_fifo": (lambda s: _replace(raw_frame(s, s.pair.target_image_index), "fifo"), "bad_frame"),
+    "frame_is_a_dangling_symlink": (
+        lambda s: _replace(raw_frame(s, s.pair.target_image_index), "dangling"),
+        "bad_frame",
+    ),
     "truncated_jpeg": (
-        lambda s: _frame(s, s.pair.target_image_index).write_bytes(
-            _frame(s, s.pair.target_image_index).read_bytes()[:3000]
+        lambda s: raw_frame(s, s.pair.target_image_index).write_bytes(
+            raw_frame(s, s.pair.target_image_index).read_bytes()[:3000]
         ),
         "bad_frame",
     ),
-    "translucent_frame": (lambda s: _as_png(_frame(s, s.pair.destination_image_index), _with_alpha(128)), "bad_frame"),
+    "translucent_frame": (
+        lambda s: _as_png(raw_frame(s, s.pair.destination_image_index), _with_alpha(128)),
+        "bad_frame",
+    ),
     "png_named_jpg": (
-        lambda s: _rewrite_image(_frame(s, s.pair.destination_image_index), lambda image: image, ".png"),
+        lambda s: _rewrite_image(raw_frame(s, s.pair.destination_image_index), lambda image: image, ".png"),
         "bad_frame",
     ),
     "non_square_instance_mask": (
@@ -228,9 +231,9 @@ FAULTS = {
     "blank_instance_mask": (lambda s: _rewrite_image(_instance_mask(s), np.zeros_like), "bad_instance_mask"),
     "instance_mask_is_a_directory": (lambda s: _replace(_instance_mask(s), "directory"), "bad_instance_mask"),
     "missing_instance_mask": (lambda s: _instance_mask(s).unlink(), "missing_replay"),
-    "missing_augmented_json": (lambda s: _augmented(s).unlink(), "missing_replay"),
-    "augmented_json_is_a_directory": (lambda s: _replace(_augmented(s), "directory"), "bad_replay"),
-    "empty_augmented_json": (lambda s: _augmented(s).write_bytes(b""), "bad_replay"),
+    "missing_augmented_json": (lambda s: augmented_traj(s).unlink(), "missing_replay"),
+    "augmented_json_is_a_directory": (lambda s: _replace(augmented_traj(s), "directory"), "bad_replay"),
+    "empty_augmented_json": (lambda s: augmented_traj(s).write_bytes(b""), "bad_replay"),
     # round three (issue 27): integers outside the range their meaning allows, two in traj_data.json, one in the
     # replay's colour table; frames and masks too small to scale down; instructions with nothing visible
     "rle_run_of_length_2**63-1": (lambda s: _edit_json(s, _set_run("PickupObject", [[10, 2**63 - 1]])), "bad_mask"),
@@ -239,7 +242,7 @@ FAULTS = {
     "colour_key_past_255": (_colour_key_past_255, "bad_replay"),
     "one_pixel_target_frame": (lambda s: _resized_frame(s, 1, 1), "bad_frame_size"),
     "small_destination_frame": (
-        lambda s: _resize_image(_frame(s, s.pair.destination_image_index), 150, 150),
+        lambda s: _resize_image(raw_frame(s, s.pair.destination_image_index), 150, 150),
         "bad_frame_size",
     ),
     "small_instance_mask": (lambda s: _resize_image(_instance_mask(s), 200, 200), "bad_instance_mask"),
@@ -253,15 +256,15 @@ FAULTS = {
     ),
     # round four (issue 33): a header that claims a size the file does not hold is refused before decoding
     "jpeg_claiming_40000x30000": (
-        lambda s: _lying(_frame(s, s.pair.target_image_index), 40000, 30000),
+        lambda s: _lying(raw_frame(s, s.pair.target_image_index), 40000, 30000),
         "bad_frame_size",
     ),
     "png_claiming_40000x30000": (
-        lambda s: _as_png(_frame(s, s.pair.destination_image_index), lambda image: image, (40000, 30000)),
+        lambda s: _as_png(raw_frame(s, s.pair.destination_image_index), lambda image: image, (40000, 30000)),
         "bad_frame_size",
     ),
     "put_frame_claiming_30000x30000": (
-        lambda s: _lying(_frame(s, s.pair.put.first_image), 30000, 30000),
+        lambda s: _lying(raw_frame(s, s.pair.put.first_image), 30000, 30000),
         "bad_frame_size",
     ),
     "instance_mask_claiming_40000x30000": (lambda s: _lying(_instance_mask(s), 40000, 30000), "bad_instance_mask"),
@@ -287,9 +290,9 @@ EXTRACT_STAGE = {
 # pixels that convert exactly to 8-bit colour are read as that colour (grey, opaque alpha, 16-bit values x257)
 USABLE = (
     lambda s: _rewrite_image(
-        _frame(s, s.pair.target_image_index), lambda image: cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        raw_frame(s, s.pair.target_image_index), lambda image: cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     ),
-    lambda s: _as_png(_frame(s, s.pair.destination_image_index), _with_alpha(255)),
+    lambda s: _as_png(raw_frame(s, s.pair.destination_image_index), _with_alpha(255)),
     lambda s: _rewrite_image(_instance_mask(s), lambda image: image.astype(np.uint16) * 257),
     lambda s: _resized_frame(s, 600, 600),
     lambda s: _edit_json(s, lambda d: d["turk_annotations"]["anns"][0].update(task_desc=NON_ASCII)),
@@ -408,14 +411,6 @@ def test_every_episode_is_in_pairs_or_rejects(roots, builds):
     assert_every_episode_accounted_for(faulty, faulty_out, ALL_SPLITS[:4])
 
 
-def assert_every_episode_accounted_for(root: Path, out: Path, splits) -> None:
-    """Each episode folder of ``root`` is in exactly one of pairs.jsonl and the scan/extract rejects."""
-    folders = [s.episode_id for s in walk_episodes(root, splits, check_frames=False)]
-    pairs = [p["episode"] for p in read_jsonl(out / "pairs.jsonl")]
-    rejects = [r["episode"] for r in read_jsonl(out / "rejects.jsonl") if r["stage"] in ("scan", "extract")]
-    assert sorted(pairs + rejects) == sorted(folders)
-
-
 @pytest.mark.slow
 def test_the_other_episodes_give_exactly_the_clean_build(builds):
     (faulty_code, clean_code), faulty_out, clean_out = builds
@@ -482,99 +477,12 @@ def test_external_symlinks_are_followed_only_when_asked(roots, capsys):
         assert report["splits"]["train"]["rejects"].get("external_symlink", 0) == count
 
 
-# ---------------------------------------------------------------- the build's own use: limits, --out, writers, Ctrl-C
-
-
-def _environment() -> dict:
-    return {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
-        "OMP_NUM_THREADS": "2",
-    }
-
-
-@pytest.mark.parametrize("limit", ["0", "-1"])
-def test_a_limit_below_one_is_refused(synth_root, tmp_path, capsys, limit):
-    with pytest.raises(SystemExit) as exit_info:
-        main(build_args(synth_root, tmp_path / "out", "--limit", limit))
-    assert exit_info.value.code == 2
-    error = capsys.readouterr().err
-    assert error == f"alfredfc build: error: argument --limit: must be at least 1, got {limit}\n"
-    assert not (tmp_path / "out").exists()
-
-
-@pytest.mark.slow
-def test_a_limit_lists_the_episodes_past_it(synth_root, tmp_path, capsys):
-    out = tmp_path / "out"
-    assert main(build_args(synth_root, out, "--limit", "2", "--strict")) == 0  # past the limit is no fault
-    assert_every_episode_accounted_for(synth_root, out, ("train", "valid_seen", "valid_unseen"))
-    beyond = [r for r in read_jsonl(out / "rejects.jsonl") if r["reason"] == "beyond_limit"]
-    assert len(beyond) == sum(s.status == "ok" for s in walk_episodes(synth_root)) - 2
-    assert all("past --limit 2" in r["message"] for r in beyond)
-    assert main(["validate", str(out)]) == 0
-
-
-def test_out_naming_a_file_is_refused(synth_root, tmp_path, capsys):
-    (tmp_path / "taken").write_text("mine")
-    assert main(build_args(synth_root, tmp_path / "taken")) == 1
-    assert (
-        capsys.readouterr().err == f"alfredfc build: error: --out {tmp_path / 'taken'}: exists and is not a "
-        "folder; choose another --out\n"
-    )
-    assert (tmp_path / "taken").read_text() == "mine"
-
-
-@pytest.mark.slow
-def test_one_writer_per_output_folder_and_a_killed_one_holds_no_lock(synth_root, tmp_path, capsys):
-    out = tmp_path / "out"
-    with output_lock(out):
-        assert main(build_args(synth_root, out, "--limit", "1")) == 1
-    assert "another alfredfc build or merge is writing into it" in capsys.readouterr().err
-    assert list(out.iterdir()) == []  # the refused build wrote nothing
-    holder = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            (
-                "import os, signal, sys; from pathlib import Path; "
-                "from alfredfc.stages.outdir import output_lock\n"
-                "with output_lock(Path(sys.argv[1])): os.kill(os.getpid(), signal.SIGKILL)"
-            ),
-            str(out),
-        ],
-        env=_environment(),
-    )
-    assert holder.returncode == -signal.SIGKILL
-    with output_lock(out):  # the OS dropped the dead holder's lock
-        pass
-
-
-@pytest.mark.slow
-def test_ctrl_c_stops_a_build_without_a_traceback(synth_root, tmp_path):
-    out = tmp_path / "out"
-    build = subprocess.Popen(
-        [sys.executable, "-m", "alfredfc.cli", *build_args(synth_root, out)],
-        env=_environment(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 120
-    while not (out / WORK / "build.json").exists() and build.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    build.send_signal(signal.SIGINT)
-    _, error = build.communicate(timeout=120)
-    assert build.returncode == 130, error
-    assert "Traceback" not in error
-    assert error.strip().splitlines()[-1] == "alfredfc build: interrupted; rerun the same command to resume"
-
-
 @pytest.mark.slow
 def test_scan_and_build_do_not_wait_on_a_fifo(roots, tmp_path):
     faulty, _, expected = roots
     scan = subprocess.run(
         [sys.executable, "-m", "alfredfc.cli", "scan", "--alfred-root", str(faulty), "--json"],
-        env=_environment(),
+        env=cli_environment(),
         capture_output=True,
         text=True,
         timeout=120,
@@ -582,160 +490,3 @@ def test_scan_and_build_do_not_wait_on_a_fifo(roots, tmp_path):
     assert scan.returncode == 0, scan.stderr
     fifo = [e for e in expected if (faulty / "full_2.1.0" / e / "traj_data.json").is_fifo()]
     assert len(fifo) == 1 and json.loads(scan.stdout)["splits"][fifo[0].split("/")[0]]["rejects"]["unreadable"] >= 1
-
-
-SETPRIV = ("setpriv", "--bounding-set=-dac_override,-dac_read_search")
-
-
-@pytest.mark.slow
-def test_unreadable_files_are_rejects_naming_them(synth_root, tmp_path):
-    """Permission faults, as root without its permission-override capabilities (root ignores mode 000)."""
-    if shutil.which("setpriv") is None:
-        pytest.skip("setpriv (util-linux) is not installed")
-    root = tmp_path / "root"
-    shutil.copytree(synth_root, root, symlinks=True)
-    scans = [s for s in walk_episodes(root) if s.alfred_split == "train"][:6]
-    locked = {
-        0: scans[0].traj_path,
-        1: scans[1].traj_path.parent / "raw_images",
-        2: _augmented(scans[2]),
-        3: scans[3].traj_path.parent / "instance_masks",
-        4: _frame(scans[4], scans[4].pair.target_image_index),
-    }
-    reasons = {0: "unreadable", 1: "bad_frame", 2: "bad_replay", 3: "bad_instance_mask", 4: "bad_frame"}
-    for path in locked.values():
-        path.chmod(0)
-    probe = subprocess.run(
-        [*SETPRIV, sys.executable, "-c", "import sys; open(sys.argv[1], 'rb')", str(locked[0])], capture_output=True
-    )
-    if probe.returncode == 0:
-        pytest.skip("the file stays readable without dac_override (not root, or a capability left)")
-    out = tmp_path / "out"
-    build = subprocess.run(
-        [*SETPRIV, sys.executable, "-m", "alfredfc.cli", *build_args(root, out)],
-        env=_environment(),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    for path in locked.values():
-        path.chmod(0o755)
-    assert build.returncode == 0 and "Traceback" not in build.stderr, build.stderr
-    rejects = {r["episode"]: r for r in read_jsonl(out / "rejects.jsonl")}
-    for k, reason in reasons.items():
-        line = rejects[scans[k].episode_id]
-        assert line["reason"] == reason and "Permission denied" in line["message"], line
-        assert str(locked[k]) in line["message"] or str(locked[k].parent) in line["message"], line
-    assert_every_episode_accounted_for(root, out, ("train", "valid_seen", "valid_unseen"))
-
-
-# ---------------------------------------------------------------- finished datasets under split and merge
-
-
-def _flip_byte(path: Path) -> None:
-    data = bytearray(path.read_bytes())
-    data[len(data) // 2] ^= 0xFF
-    path.write_bytes(bytes(data))
-
-
-def _drop_line(path: Path) -> None:
-    lines = path.read_text().splitlines(keepends=True)
-    path.write_text("".join(lines[1:]))
-
-
-def _truncate(path: Path) -> None:
-    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-
-
-CORRUPTIONS = {
-    "regions/features.npy": _flip_byte,
-    "samples/train.jsonl": _drop_line,
-    "regions/iou.npy": _truncate,
-    "pairs.jsonl": _truncate,
-    "manifest.json": _truncate,
-}
-
-
-@pytest.mark.parametrize("relative", CORRUPTIONS)
-def test_split_refuses_a_corrupted_dataset(built_dataset, tmp_path, capsys, relative):
-    out = tmp_path / "dataset"
-    shutil.copytree(built_dataset, out)
-    CORRUPTIONS[relative](out / relative)
-    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    capsys.readouterr()
-    assert main(["split", str(out), "--seed", "3"]) == 1
-    error = capsys.readouterr().err
-    assert error.startswith("alfredfc split: error: ") and error.count("\n") == 1 and relative in error, error
-    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before  # nothing re-signed
-    assert main(["validate", str(out)]) == 1
-
-
-def _flip_label(split: str, line: int, label: str):
-    def edit(out: Path) -> None:
-        path = out / "samples" / f"{split}.jsonl"
-        rows = read_jsonl(path)
-        rows[line][label] = 1 - rows[line][label]
-        path.write_text("".join(json.dumps(row) + "\n" for row in rows))
-
-    return edit
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    ("edit", "where"),
-    [
-        (_flip_label("train", 1, "y"), "samples/train.jsonl:2"),
-        (_flip_label("test", 0, "y_targ"), "samples/test.jsonl:1"),
-    ],
-)
-def test_split_and_export_refuse_a_re_signed_dataset_that_fails_validation(
-    built_dataset, tmp_path, capsys, edit, where
-):
-    """A careless edit (y != y_targ AND y_dest) with the manifest re-signed passes the checksums: split and export
-    run validate's semantic checks too, so the edit is refused, not laundered."""
-    out = tmp_path / "dataset"
-    shutil.copytree(built_dataset, out)
-    edit(out)
-    manifest = json.loads((out / "manifest.json").read_text())
-    manifest["files"] = file_checksums(out, signed_files(out))
-    write_json_atomic(out / "manifest.json", manifest)
-    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    capsys.readouterr()
-    for argv, action in (
-        (["split", str(out), "--seed", "3"], "re-split and re-sign"),
-        (["export", str(out), "--to", str(tmp_path / "export")], "export"),
-    ):
-        assert main(argv) == 1
-        error = capsys.readouterr().err
-        assert error.startswith(f"alfredfc {argv[0]}: error: {out / where}: ") and error.count("\n") == 1, error
-        assert f"refusing to {action} a dataset that fails validation" in error
-    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
-    assert not (tmp_path / "export").exists()
-
-
-@pytest.mark.slow
-def test_merge_refuses_a_truncated_shard_chunk(synth_root, tmp_path, capsys):
-    shards = [tmp_path / f"shard-{i}" for i in range(2)]
-    for i, shard in enumerate(shards):
-        assert main(build_args(synth_root, shard, "--limit", "4", "--num-shards", "2", "--shard-index", str(i))) == 0
-    chunk = shards[0] / WORK / "chunks" / "000000.npz"
-    _truncate(chunk)
-    capsys.readouterr()
-    assert main(["merge", "--out", str(tmp_path / "merged"), *map(str, shards)]) == 1
-    error = capsys.readouterr().err
-    assert error.count("\n") == 1 and f"{chunk}: sha256 differs from shard.json" in error, error
-    assert not (tmp_path / "merged" / "manifest.json").exists()
-
-
-def test_validate_finds_an_episode_in_neither_pairs_nor_rejects(built_dataset, tmp_path, capsys):
-    out = tmp_path / "dataset"
-    shutil.copytree(built_dataset, out)
-    manifest = json.loads((out / "manifest.json").read_text())
-    manifest["source"]["episodes"] += 1  # as if the scan had found one more episode than the files account for
-    (out / "manifest.json").write_text(json.dumps(manifest))
-    assert main(["validate", str(out)]) == 1
-    episodes = manifest["source"]["episodes"]
-    assert (
-        f"rejects.jsonl: pairs.jsonl and the scan/extract rejects hold {episodes - 1} (episode, placement) keys, "
-        f"the scan found {episodes}"
-    ) in capsys.readouterr().err
