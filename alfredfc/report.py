@@ -29,6 +29,7 @@ from alfredfc.inspect import show
 from alfredfc.inspect.plot import grouped_bars, stats_charts
 from alfredfc.inspect.stats import IOU_BIN_EDGES, DatasetStats, dataset_stats
 from alfredfc.inspect.text import TextStats
+from alfredfc.recipe.build import feature_description
 from alfredfc.stages.assemble import ground_truth_found
 
 # The paper, Sec. V-A: "1099 image-pairs ... 3452 instructions ... a vocabulary size of 646 words, a total of 29113
@@ -330,7 +331,7 @@ def _key_values(mapping: dict) -> str:
 
 
 def manifest_section(manifest: dict) -> str:
-    parts = []
+    parts = ["<h3>region features</h3><p>" + e(feature_description(manifest.get("recipe") or {})) + "</p>"]
     for key in ("source", "detector", "environment"):
         value = manifest.get(key)
         if isinstance(value, dict):

@@ -117,8 +117,8 @@ def test_build_masks_and_oracle_regions_agree_between_the_two_replays(roots):
             results.append((masked.method, masked.object_mask, regions))
         (method, mask, regions), (method2, mask2, regions2) = results
         assert method == method2 == "replay" and mask.any() and np.array_equal(mask, mask2)
-        for (boxes, labels), (boxes2, labels2) in zip(regions, regions2):
-            assert np.array_equal(boxes, boxes2) and np.array_equal(labels, labels2)
+        for (boxes, labels, types), (boxes2, labels2, types2) in zip(regions, regions2):
+            assert np.array_equal(boxes, boxes2) and np.array_equal(labels, labels2) and types == types2
 
 
 def test_half_replayed_episode_is_left_out_and_named(roots, tmp_path, capsys):

@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 from alfredfc.errors import RecipeError
+from alfredfc.model.config import BLIND_INPUTS
 from alfredfc.model.kinds import MODEL_KINDS
 from alfredfc.paths import DEFAULT_TRAIN_RECIPE
 from alfredfc.recipe import DEVICES, SEED_MAX, parse_value
@@ -21,23 +22,35 @@ PAPER_SEEDS = 5  # "the mean and standard deviation of the accuracy over five ex
 
 
 # the flags that override one recipe key each; their values are TOML (--lr 1e-4), --vocab and --context strings
-RECIPE_FLAGS = tuple(
-    RecipeFlag(flag, key, {"type": str if flag in ("--vocab", "--context") else parse_value})
-    for flag, key in (
-        ("--hidden", "model.hidden"),
-        ("--layers", "model.layers"),
-        ("--heads", "model.heads"),
-        ("--dropout", "model.dropout"),
-        ("--context-regions", "model.context_regions"),
-        ("--max-tokens", "model.max_tokens"),
-        ("--context", "model.context"),
-        ("--steps", "train.steps"),
-        ("--eval-every", "train.eval_every"),
-        ("--batch-size", "train.batch_size"),
-        ("--lr", "train.lr"),
-        ("--vocab", "tokenizer.vocab"),
-        ("--vocab-size", "tokenizer.vocab_size"),
-    )
+RECIPE_FLAGS = (
+    *(
+        RecipeFlag(flag, key, {"type": str if flag in ("--vocab", "--context") else parse_value})
+        for flag, key in (
+            ("--hidden", "model.hidden"),
+            ("--layers", "model.layers"),
+            ("--heads", "model.heads"),
+            ("--dropout", "model.dropout"),
+            ("--context-regions", "model.context_regions"),
+            ("--max-tokens", "model.max_tokens"),
+            ("--context", "model.context"),
+            ("--steps", "train.steps"),
+            ("--eval-every", "train.eval_every"),
+            ("--batch-size", "train.batch_size"),
+            ("--lr", "train.lr"),
+            ("--vocab", "tokenizer.vocab"),
+            ("--vocab-size", "tokenizer.vocab_size"),
+        )
+    ),
+    RecipeFlag(
+        "--blind",
+        "model.blind",
+        {
+            "nargs": "?",
+            "const": "features",
+            "choices": BLIND_INPUTS[1:],
+            "help": "the blind control: zero every region's feature (or, =features+geometry, its geometry too)",
+        },
+    ),
 )
 
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from alfredfc.boxes import GEOMETRY_DIM
-from alfredfc.dataset.format import load_region_array
+from alfredfc.boxes import GEOMETRY_DIM, box_geometry
+from alfredfc.dataset.format import FEATURE_DIM, load_region_array
 from alfredfc.errors import DatasetError
 
 
@@ -23,6 +23,19 @@ class FrameRegions:
     classes: np.ndarray  # int64 [n]
     features: np.ndarray  # float32 [n, 1024], ReLU(fc6)
     geometry: np.ndarray  # float32 [n, 7], see box_geometry
+
+
+def frame_regions(frame_shape: tuple, boxes, scores, classes, features) -> FrameRegions:
+    """The ``FrameRegions`` of a frame of ``frame_shape`` (H, W, ...), its geometry from its boxes."""
+    height, width = frame_shape[:2]
+    boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
+    return FrameRegions(
+        boxes=boxes,
+        scores=np.asarray(scores, dtype=np.float32),
+        classes=np.asarray(classes, dtype=np.int64),
+        features=np.asarray(features, dtype=np.float32).reshape(-1, FEATURE_DIM),
+        geometry=box_geometry(boxes, width, height),
+    )
 
 
 @dataclass(frozen=True)

@@ -50,9 +50,7 @@ from torchvision.models.detection.rpn import concat_box_prediction_layers
 from torchvision.models.detection.transform import resize_boxes
 from torchvision.ops.misc import FrozenBatchNorm2d
 
-from alfredfc.boxes import box_geometry
-from alfredfc.dataset.format import FEATURE_DIM
-from alfredfc.dataset.items import FrameRegions
+from alfredfc.dataset.items import FrameRegions, frame_regions
 from alfredfc.detector.onnxruntime import OnnxRuntimeTrunk
 from alfredfc.detector.openvino import OpenVinoTrunk
 from alfredfc.detector.runtime import (
@@ -136,7 +134,7 @@ class RegionDetector:
                 ]
                 pooled = self._fc6(features, resized, image_list.image_sizes)
             for frame, b, c, feats in zip(batch, boxes[start:stop], classes[start:stop], pooled):
-                results.append(_frame_regions(frame, b, np.ones(len(b), np.float32), c, feats.cpu().numpy()))
+                results.append(frame_regions(frame.shape, b, np.ones(len(b), np.float32), c, feats.cpu().numpy()))
             start = stop
         return results
 
@@ -285,8 +283,8 @@ class RegionDetector:
             frame_scores = frame_scores.cpu().numpy()
             order = np.argsort(-frame_scores, kind="stable")[: self.config.max_regions]
             results.append(
-                _frame_regions(
-                    frame,
+                frame_regions(
+                    frame.shape,
                     boxes.cpu().numpy()[order],
                     frame_scores[order],
                     frame_labels.cpu().numpy()[order],
@@ -421,18 +419,6 @@ def _same_shape_batches(frames: list[np.ndarray], batch_size: int) -> Iterator[l
 def _contiguous(features: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """FPN maps in the default layout: roi_align would otherwise copy each map on every call."""
     return {name: tensor.contiguous() for name, tensor in features.items()}
-
-
-def _frame_regions(frame, boxes, scores, classes, features) -> FrameRegions:
-    height, width = frame.shape[:2]
-    boxes = np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
-    return FrameRegions(
-        boxes=boxes,
-        scores=np.asarray(scores, dtype=np.float32),
-        classes=np.asarray(classes, dtype=np.int64),
-        features=np.asarray(features, dtype=np.float32).reshape(-1, FEATURE_DIM),
-        geometry=box_geometry(boxes, width, height),
-    )
 
 
 __all__ = ["RegionDetector", "detector_model", "load_detector", "load_region_source"]

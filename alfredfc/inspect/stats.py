@@ -17,6 +17,7 @@ from alfredfc.alfred.types import TASK_TYPES, TRAIN_VALID_SPLITS
 from alfredfc.dataset.format import FRAMES, SPLITS, Contents, load_contents, load_region_array
 from alfredfc.dataset.kinds import NEGATIVE_KINDS, POSITIVE_KIND, SAMPLE_KINDS
 from alfredfc.inspect.text import TextStats, text_stats
+from alfredfc.recipe.build import feature_description
 from alfredfc.stages.mask_summary import confidence_summary, format_confidence_summary
 
 IOU_BIN_EDGES = tuple(round(0.1 * k, 1) for k in range(11))
@@ -46,6 +47,7 @@ class DatasetStats:
     shortfalls: object  # as the manifest records them
     masks: dict  # mask.confidence_summary of every pair
     mask_rejects: int  # rejects.jsonl lines with reason mask_uncertain
+    region_features: str  # regions.features of the build's recipe (recipe.build.feature_description)
 
 
 def _sorted_counts(values) -> dict:
@@ -95,6 +97,7 @@ def dataset_stats(contents: Contents, tokenisation: str = "words") -> DatasetSta
         shortfalls=contents.manifest.get("shortfalls"),
         masks=confidence_summary(list(contents.pairs)),
         mask_rejects=sum(r["reason"] == "mask_uncertain" for r in contents.rejects()),
+        region_features=feature_description(contents.manifest.get("recipe") or {}),
     )
 
 
@@ -167,6 +170,7 @@ def _format_regions(per_image: dict[int, int]) -> str:
 
 def format_stats(stats: DatasetStats) -> str:
     lines = [format_text_stats(stats.text), format_task_types(stats.task_types)]
+    lines.append(f"region features        {stats.region_features}")
     lines.append("samples                " + " / ".join(f"{s} {n}" for s, n in stats.samples_per_split.items()))
     lines.append(f"pairs in no split      {stats.pairs_without_samples}")
     bins = " ".join(f"{low:.1f}" for low in IOU_BIN_EDGES[:-1])

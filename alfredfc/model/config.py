@@ -40,6 +40,9 @@ from alfredfc.model.kinds import MODEL_KINDS, ModelKind
 from alfredfc.recipe import ranged
 
 CONTEXT_POLICIES = ("active", "both")
+# the blind controls (ours): what of each region the model is kept from seeing: "features", the fc6 vector (no
+# vision; geometry and language left); "features+geometry", the box geometry too (language alone)
+BLIND_INPUTS = ("none", "features", "features+geometry")
 
 
 @dataclass(frozen=True)
@@ -72,12 +75,15 @@ class ModelConfig:
     pool_sequence: bool = False  # halve the sequence between layers by max-pooling neighbour pairs
     pool_width: bool = True  # halve the width between layers by max-pooling neighbour channels
     keep_unpooled: bool = True  # [CLS] and the two candidate slots are never pooled
+    blind: str = "none"  # one of BLIND_INPUTS: region inputs zeroed in every forward pass (train, eval, ranking)
 
     def __post_init__(self):
         if self.kind not in MODEL_KINDS:
             raise ValueError(f"model kind {self.kind!r} is not one of {', '.join(MODEL_KINDS)}")
         if self.context not in CONTEXT_POLICIES:
             raise ValueError(f"context {self.context!r} is not one of {', '.join(CONTEXT_POLICIES)}")
+        if self.blind not in BLIND_INPUTS:
+            raise ValueError(f"blind {self.blind!r} is not one of {', '.join(BLIND_INPUTS)}")
         for layer in range(self.layers):
             width, heads = self.layer_width(layer), self.layer_heads(layer)
             if heads < 1 or width % heads:

@@ -25,16 +25,23 @@ class TextEmbedder(nn.Module):
 
 
 class RegionEmbedder(nn.Module):
-    """UNITER's region embedding: LayerNorm(FC(fc6)) + LayerNorm(FC(7-d geometry)), then dropout."""
+    """UNITER's region embedding: LayerNorm(FC(fc6)) + LayerNorm(FC(7-d geometry)), then dropout; a blind
+    control (``config.blind``) sees zeros in place of what it is blind to."""
 
     def __init__(self, config: ModelConfig):
         super().__init__()
+        self.blind = config.blind
         self.feature = nn.Sequential(nn.Linear(config.region_dim, config.hidden), nn.LayerNorm(config.hidden))
         self.geometry = nn.Sequential(nn.Linear(config.geometry_dim, config.hidden), nn.LayerNorm(config.hidden))
         self.dropout = nn.Dropout(config.dropout)
 
     def forward(self, regions: Regions) -> torch.Tensor:
-        return self.dropout(self.feature(regions.features) + self.geometry(regions.geometry))
+        features, geometry = regions.features, regions.geometry
+        if self.blind != "none":
+            features = torch.zeros_like(features)
+        if self.blind == "features+geometry":
+            geometry = torch.zeros_like(geometry)
+        return self.dropout(self.feature(features) + self.geometry(geometry))
 
 
 def max_pool_pairs(x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -20,6 +20,9 @@ from alfredfc.region_sources import REGION_SOURCES
 FILLS = ("zeros", "mean", "inpaint")  # what replaces the placed object's pixels (alfredfc.stages.mask)
 UNCERTAIN_POLICIES = ("reject", "keep")  # what happens to an estimated mask below min_confidence
 GROUP_BY = ("task", "episode", "scene")  # what never straddles two splits (alfredfc.stages.split)
+# what a region's feature is (alfredfc.stages.features): the region source's fc6 (the paper's), or, for checks of
+# the trainer, a seeded vector naming the region's ALFRED type, or nothing (the blind control)
+FEATURE_SOURCES = ("fc6", "type-embedding", "zeros")
 
 
 @dataclass(frozen=True)
@@ -36,14 +39,31 @@ class RegionsConfig:
 
     source: str = "fasterrcnn_resnet50_fpn"  # one of REGION_SOURCES (alfredfc.region_sources)
     oracle_min_area: int = ranged(16, 0)  # pixels an object needs to count as visible (oracle; pick-two referents)
+    features: str = "fc6"  # one of FEATURE_SOURCES: the detector's fc6, or (checks) type-embedding | zeros
+    feature_noise: float = ranged(0.0, 0)  # type-embedding: Gaussian noise, in units of the embedding's scale
 
     def __post_init__(self) -> None:
         check_choice("regions.source", self.source, tuple(REGION_SOURCES))
+        check_choice("regions.features", self.features, FEATURE_SOURCES)
+        if self.feature_noise and self.features != "type-embedding":
+            raise ValueError(f"regions.feature_noise is for features = 'type-embedding', not {self.features!r}")
 
     @property
     def oracle(self) -> bool:
         """Boxes from the replay instance masks (every visible object) rather than from detection."""
         return REGION_SOURCES[self.source].oracle
+
+
+def feature_description(recipe: Mapping) -> str:
+    """What a build's region features are, from its manifest's recipe (a build from before the key: fc6), in the
+    words ``stats`` and the report show."""
+    regions = recipe.get("regions") or {}
+    features = regions.get("features", "fc6")
+    if features == "type-embedding":
+        return f"type-embedding, noise {regions.get('feature_noise', 0)} (ours, a check: each names its region's type)"
+    if features == "zeros":
+        return "zeros (ours, the blind control: they carry nothing)"
+    return "fc6 of the region source (the paper's)"
 
 
 @dataclass(frozen=True)

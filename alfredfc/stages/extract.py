@@ -30,7 +30,7 @@ class ExtractedPair:
     mask_method: str
     mask_confidence: float  # as recorded (MaskedFrame.recorded_confidence)
     mask_uncertain: bool  # by the one rule (is_uncertain): kept only with mask.uncertain = "keep"
-    oracle_boxes: tuple | None  # ((target boxes, classes), (destination boxes, classes)) for the oracle
+    oracle_boxes: tuple | None  # ((boxes, classes, type names) of the target frame, of the destination) for the oracle
     referent_boxes: list | None  # pick two, replayed: the target type's other object(s) in the target frame
 
 

@@ -48,22 +48,32 @@ def visible_objects(
     Classes index ``class_names`` by the object's type (0 when the detector has no such class). Boxes are
     sorted by (y1, x1, object id) so the oracle's region order is deterministic.
     """
+    boxes, types = visible_object_types(replay, hidden, min_area)
+    return boxes, class_indexes(types, class_names)
+
+
+def class_indexes(types: Sequence[str], class_names: Sequence[str]) -> np.ndarray:
+    """Each ALFRED type's index into ``class_names`` (0 where the detector has no such class)."""
+    index_of = {name: i for i, name in enumerate(class_names)}
+    return np.array([index_of.get(name, 0) for name in types], dtype=np.int64)
+
+
+def visible_object_types(replay: ReplayFiles, hidden: np.ndarray | None, min_area: int) -> tuple[np.ndarray, list]:
+    """``visible_objects``' boxes with each object's ALFRED type name (what the type-embedding features name)."""
     ids = instance_ids(replay)
     if hidden is not None:
         ids = np.where(hidden, -1, ids)
     object_ids = [replay.color_to_object_id[c] for c in sorted(replay.color_to_object_id)]
-    index_of = {name: i for i, name in enumerate(class_names)}
     found = []
     for index in np.unique(ids[ids >= 0]):
         pixels = ids == index
         if int(pixels.sum()) < min_area:
             continue
         box = mask_box(pixels)
-        found.append((box[1], box[0], object_ids[index], box, index_of.get(object_type(object_ids[index]), 0)))
+        found.append((box[1], box[0], object_ids[index], box, object_type(object_ids[index])))
     found.sort(key=lambda item: item[:3])
     boxes = np.array([item[3] for item in found], dtype=np.float32).reshape(-1, 4)
-    classes = np.array([item[4] for item in found], dtype=np.int64)
-    return boxes, classes
+    return boxes, [item[4] for item in found]
 
 
 def referent_boxes(pair: PickPlacePair, replay: Replay | None, min_area: int) -> list[list[float]] | None:
@@ -96,7 +106,8 @@ def oracle_boxes(
     class_names: Sequence[str],
     min_area: int,
 ) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-    """Oracle regions of the target frame and of the masked destination frame (the placed object excluded).
+    """Oracle regions of the target frame and of the masked destination frame (the placed object excluded):
+    per frame (boxes, classes, ALFRED type names).
 
     ``replay`` and ``destination_mask`` are what the masking already read; the target frame's instance mask is
     the replay's view before the PickupObject, found through its own images list (``Replay.before``).
@@ -110,7 +121,8 @@ def oracle_boxes(
         )
     target = ReplayFiles(read_instance_mask(replay.before(pair.pickup.low_idx)), replay.color_to_object_id)
     destination = ReplayFiles(destination_mask, replay.color_to_object_id)
-    return (
-        visible_objects(target, None, min_area, class_names),
-        visible_objects(destination, placed_object_mask, min_area, class_names),
-    )
+    frames = []
+    for replay_files, hidden in ((target, None), (destination, placed_object_mask)):
+        boxes, types = visible_object_types(replay_files, hidden, min_area)
+        frames.append((boxes, class_indexes(types, class_names), types))
+    return tuple(frames)

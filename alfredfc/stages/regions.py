@@ -21,6 +21,7 @@ from alfredfc.recipe.build import MaskConfig, RegionsConfig
 from alfredfc.region_sources import RegionSource
 from alfredfc.stages.chunks import ChunkStore
 from alfredfc.stages.extract import ExtractedPair, extract_or_reject
+from alfredfc.stages.features import oracle_regions, region_features
 
 
 def make_chunk(
@@ -47,11 +48,18 @@ def make_chunk(
     started = time.perf_counter()
     frames = [image for pair in extracted for image in (pair.target, pair.destination)]
     if regions_config.oracle:
-        boxes = [b for pair in extracted for b, _ in pair.oracle_boxes]
-        classes = [c for pair in extracted for _, c in pair.oracle_boxes]
-        regions = detector.regions_for_boxes(frames, boxes, classes) if frames else []
+        boxes = [b for pair in extracted for b, _, _ in pair.oracle_boxes]
+        classes = [c for pair in extracted for _, c, _ in pair.oracle_boxes]
+        types = [t for pair in extracted for _, _, t in pair.oracle_boxes]
+        if regions_config.features == "fc6":
+            regions = detector.regions_for_boxes(frames, boxes, classes) if frames else []
+        else:  # the features are replaced below: no box head to run
+            regions = [oracle_regions(*item) for item in zip(frames, boxes, classes)]
     else:
         regions = detector.detect(frames) if frames else []
+        types = [[detector.class_names[c] for c in frame.classes] for frame in regions]
+    keys = [f"{pair.scan.episode_id} {pair.scan.placement} {frame}" for pair in extracted for frame in FRAMES]
+    regions = [region_features(r, t, regions_config, key) for r, t, key in zip(regions, types, keys)]
     seconds["detect"] += time.perf_counter() - started
 
     arrays = {name: [] for name in REGIONS if name != "pair_index"}  # pair_index: set when assembled

@@ -23,6 +23,7 @@ TrainModelConfig = subsection(
         "pool_sequence",
         "pool_width",
         "keep_unpooled",
+        "blind",
     ),
     "TrainModelConfig",
     check=False,

@@ -98,7 +98,13 @@ def ranking_cells(per_seed: list[dict | None]) -> str:
 
 
 def run_name(summary: dict) -> str:
-    return summary["model"] + (" (shuffled)" if summary["shuffle_labels"] else "")
+    """The model, and the control it is (label-shuffled, blind); a summary from before blind runs is not blind."""
+    blind = summary.get("blind", "none")
+    return (
+        summary["model"]
+        + (" (shuffled)" if summary["shuffle_labels"] else "")
+        + (f" (blind: {blind})" if blind != "none" else "")
+    )
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -112,6 +118,7 @@ def summarise(kind: str, runs: list[dict]) -> dict:
         "model": kind,
         "seeds": [r["seed"] for r in runs],
         "shuffle_labels": runs[0]["shuffle_labels"],
+        "blind": runs[0].get("blind", "none"),
         "parameters": runs[0]["parameters"],
         "test_accuracy_mean": test_mean,
         "test_accuracy_std": test_std,
@@ -126,6 +133,8 @@ def summarise(kind: str, runs: list[dict]) -> dict:
 
 def format_summary(summary: dict) -> str:
     control = " (label-shuffled control)" if summary["shuffle_labels"] else ""
+    if summary.get("blind", "none") != "none":
+        control += f" (blind control: region {summary['blind']} zeroed)"
     return (
         f"{summary['model']}{control} ({summary['parameters']:,} trainable parameters): "
         f"test accuracy {100 * summary['test_accuracy_mean']:.1f} +- "

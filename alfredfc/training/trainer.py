@@ -186,6 +186,7 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
         "model": config.kind,
         "seed": config.seed,
         "shuffle_labels": config.shuffle_labels,
+        "blind": model_config.blind,
         "parameters": parameters,
         "best_step": best_entry["step"],
         "val_accuracy": best_entry["val_accuracy"],
