@@ -62,8 +62,9 @@ def test_rank_of_the_best_true_pair_recall_and_mrr():
 
 def test_test_accuracy_per_task_type_in_the_comparison():
     """ALFRED-fc+ mixes six task types: accuracy per type of the sample's episode, and compare's table of it."""
+    from alfredfc.alfred.manifest import task_type_of
     from alfredfc.metrics import Prediction
-    from alfredfc.training.predict import accuracy_per_task_type
+    from alfredfc.training.predict import accuracy_per
     from alfredfc.training.results import comparison_table, summarise
 
     samples = [
@@ -72,7 +73,7 @@ def test_test_accuracy_per_task_type_in_the_comparison():
     ]
     right = [1, 1, 0, 0]
     predictions = [Prediction(f"s{k}", 1, 1, 1, 0.9, r) for k, r in enumerate(right)]
-    per_type = accuracy_per_task_type(predictions, samples)
+    per_type = accuracy_per(predictions, samples, lambda sample: task_type_of(sample["episode"]))
     assert per_type == {
         "pick_heat_then_place_in_recep": {"accuracy": 0.0, "samples": 1},
         "pick_two_obj_and_place": {"accuracy": 2 / 3, "samples": 3},

@@ -57,11 +57,13 @@ def predict(model, dataset, tokenizer, device: torch.device, batch_size: int = 6
 
 
 def evaluate(model, dataset, tokenizer, device: torch.device, batch_size: int = 64) -> dict:
-    """Accuracy on y, mean loss, the TP / TN / FP / FN counts and the accuracy per task type over a split."""
+    """Accuracy on y, mean loss, the TP / TN / FP / FN counts and the accuracy per task type and per sample kind
+    (positive, or which negative: what a blind control solves shows there) over a split."""
     predictions, loss = predict(model, dataset, tokenizer, device, batch_size)
     return {
         **prediction_summary(predictions, loss),
-        "per_task_type": accuracy_per_task_type(predictions, dataset.samples),
+        "per_task_type": accuracy_per(predictions, dataset.samples, lambda sample: task_type_of(sample["episode"])),
+        "per_negative_kind": accuracy_per(predictions, dataset.samples, lambda sample: sample["negative_kind"]),
     }
 
 
@@ -75,12 +77,12 @@ def prediction_summary(predictions: list[Prediction], loss: float) -> dict:
     }
 
 
-def accuracy_per_task_type(predictions: list[Prediction], samples) -> dict[str, dict]:
-    """Accuracy and sample count per ALFRED task type of each sample's image pair (``samples`` in prediction order):
-    ALFRED-fc+ mixes six, whose test accuracies may differ."""
+def accuracy_per(predictions: list[Prediction], samples, group_of) -> dict[str, dict]:
+    """Accuracy and sample count per group (``group_of(sample)``: the ALFRED task type of its image pair, which
+    ALFRED-fc+ mixes six of, or its negative kind), ``samples`` in prediction order."""
     counts: dict[str, list[int]] = {}
     for prediction, sample in zip(predictions, samples, strict=True):
-        right_total = counts.setdefault(task_type_of(sample["episode"]), [0, 0])
+        right_total = counts.setdefault(group_of(sample), [0, 0])
         right_total[0] += prediction.y_hat == prediction.y
         right_total[1] += 1
     return {t: {"accuracy": right / total, "samples": total} for t, (right, total) in sorted(counts.items())}

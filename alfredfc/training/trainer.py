@@ -194,6 +194,7 @@ def train_seed(config: TrainConfig, seed_dir: Path, device: torch.device, ranks:
         "test_samples": test["samples"],
         "test_confusion": test["confusion"],
         "test_per_task_type": test["per_task_type"],
+        "test_per_negative_kind": test["per_negative_kind"],
         "test_ranking": ranking,
         "history": history,
     }
