@@ -86,13 +86,15 @@ def test_a_blind_region_embedder_sees_no_features_and_with_geometry_nothing():
     regions.append(Regions(torch.randn(2, 3, 1024), regions[0].geometry, regions[0].mask))
     regions.append(Regions(regions[1].features, torch.rand(2, 3, 7), regions[0].mask))
     outputs = {}
-    for blind in ("none", "features", "features+geometry"):
+    for blind in ("none", "features", "geometry", "features+geometry"):
         torch.manual_seed(1)
         embedder = RegionEmbedder(ModelConfig(hidden=16, heads=4, blind=blind)).eval()
         outputs[blind] = [embedder(r) for r in regions]
     assert not torch.allclose(outputs["none"][0], outputs["none"][1])
     assert torch.equal(outputs["features"][0], outputs["features"][1])
     assert not torch.allclose(outputs["features"][1], outputs["features"][2])
+    assert torch.equal(outputs["geometry"][1], outputs["geometry"][2])
+    assert not torch.allclose(outputs["geometry"][0], outputs["geometry"][1])
     assert torch.equal(outputs["features+geometry"][0], outputs["features+geometry"][2])
     with pytest.raises(ValueError, match="blind"):
         ModelConfig(blind="eyes")

@@ -48,7 +48,8 @@ RECIPE_FLAGS = (
             "nargs": "?",
             "const": "features",
             "choices": BLIND_INPUTS[1:],
-            "help": "the blind control: zero every region's feature (or, =features+geometry, its geometry too)",
+            "help": "the blind control: zero every region's feature (=geometry: its box geometry instead; "
+            "=features+geometry: both)",
         },
     ),
 )

@@ -41,8 +41,9 @@ from alfredfc.recipe import ranged
 
 CONTEXT_POLICIES = ("active", "both")
 # the blind controls (ours): what of each region the model is kept from seeing: "features", the fc6 vector (no
-# vision; geometry and language left); "features+geometry", the box geometry too (language alone)
-BLIND_INPUTS = ("none", "features", "features+geometry")
+# vision; geometry and language left); "geometry", the 7-d box geometry alone; "features+geometry", both
+# (language alone)
+BLIND_INPUTS = ("none", "features", "geometry", "features+geometry")
 
 
 @dataclass(frozen=True)

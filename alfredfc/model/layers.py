@@ -37,9 +37,9 @@ class RegionEmbedder(nn.Module):
 
     def forward(self, regions: Regions) -> torch.Tensor:
         features, geometry = regions.features, regions.geometry
-        if self.blind != "none":
+        if "features" in self.blind:
             features = torch.zeros_like(features)
-        if self.blind == "features+geometry":
+        if "geometry" in self.blind:
             geometry = torch.zeros_like(geometry)
         return self.dropout(self.feature(features) + self.geometry(geometry))
 
