@@ -266,3 +266,14 @@ def test_bench_referents_counts_the_real_trials_clear_misses(tmp_path):
         f"summary: target clear misses of the target's class {sum(int(r.group(5)) for r in rows)} "
         f"of {sum(int(r.group(4)) for r in rows)}"
     )
+
+
+def test_bench_cues_measures_the_clear_misses_area_against_the_true_regions(built_dataset):
+    lines = run_bench("bench_cues.py", str(built_dataset))
+    frames = [
+        re.search(r"^(\w+): clear misses per frame ([\d.]+); .* (\d+)% \(median ratio", line) for line in lines[:2]
+    ]
+    assert [f.group(1) for f in frames] == ["target", "destination"] and all(float(f.group(2)) > 0 for f in frames)
+    kinds = {line.split(" of kind ")[1].split(":")[0] for line in lines if line.startswith("test target")}
+    assert kinds <= {"none", "region", "instruction", "both"} and "none" in kinds
+    assert lines[-1].startswith(f"summary: random clear miss within 2x area: target {frames[0].group(3)}%")
