@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from helpers import build_args, quick_train_args
+from helpers import TINY_TRAIN_FLAGS, build_args, quick_train_args, write_tiny_dataset
 
 from alfredfc.cli import main
 from alfredfc.dataset.format import FEATURE_DIM, load_region_array
@@ -111,3 +111,22 @@ def test_train_blind_records_the_control_and_compare_names_it(built_dataset, tmp
     assert main(["compare", str(tmp_path / "seeing"), str(tmp_path / "blind")]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[1].startswith("shefu ") and lines[2].startswith("shefu (blind: features) ")
+
+
+@pytest.mark.slow
+def test_a_small_model_on_type_features_beats_the_blind_control(tmp_path):
+    """Learnability: on a planted build whose region features are a type embedding (each class's fixed vector plus
+    noise 0.6) and whose boxes are drawn independently of the labels (no geometry cue), 300 steps of a small SHeFU
+    reach well above the blind control, which sees the same build with the features zeroed and can only learn the
+    label prior (50%). A regression in data loading, labels, model or loss drops the seeing run to the blind one.
+    Measured (docs/results.md, learnability): seeing 79.2% at one thread, 72.9% at the suite's two (float rounding
+    leads the runs apart after step 180), blind 50.0%, on 48 test samples (one is 2.1 points): the floor, 12
+    points over the blind run (30 of 48), is 5 samples below the lower of the two (35)."""
+    data = write_tiny_dataset(tmp_path / "data", seed=0)
+    accuracy = {}
+    for name, extra in (("seeing", ()), ("blind", ("--blind",))):
+        run = tmp_path / name
+        assert main(["train", str(data), "--run-dir", str(run), "--steps", "300", *TINY_TRAIN_FLAGS, *extra]) == 0
+        accuracy[name] = json.loads((run / "seed-0" / "metrics.json").read_text())["test_accuracy"]
+    assert accuracy["blind"] <= 0.6, accuracy  # the label prior: every test split is 50/50
+    assert accuracy["seeing"] - max(accuracy["blind"], 0.5) >= 0.12, accuracy
