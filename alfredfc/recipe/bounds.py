@@ -128,4 +128,5 @@ BOUNDS: dict[str, Range] = {
         0, ALFRED_FRAME_SIDE**2, why=f"an area within ALFRED's {ALFRED_FRAME_SIDE} x {ALFRED_FRAME_SIDE} frame"
     ),
     "weight": Range(0, why="a loss weight or decay"),
+    "noise_scale": Range(0, why="a noise scale in units of what it perturbs: a large one only drowns the signal"),
 }

@@ -17,6 +17,7 @@ from alfredfc.inspect import show
 from alfredfc.inspect.plot import grouped_bars
 from alfredfc.inspect.stats import IOU_BIN_EDGES
 from alfredfc.inspect.text import TextStats
+from alfredfc.recipe.build import feature_description
 from alfredfc.report.markup import Raw, data_img, e, table
 
 # The paper, Sec. V-A: "1099 image-pairs ... 3452 instructions ... a vocabulary size of 646 words, a total of 29113
@@ -102,7 +103,7 @@ def key_values(mapping: dict) -> str:
 
 
 def manifest_section(manifest: dict) -> str:
-    parts = []
+    parts = ["<h3>region features</h3><p>" + e(feature_description(manifest.get("recipe") or {})) + "</p>"]
     for key in ("source", "detector", "environment"):
         value = manifest.get(key)
         if isinstance(value, dict):

@@ -221,6 +221,7 @@ def _finish_seed(run: _SeedRun) -> dict:
         "model": config.kind,
         "seed": config.seed,
         "shuffle_labels": config.shuffle_labels,
+        "blind": run.model_config.blind,
         "parameters": count_parameters(run.model),
         "best_step": best_entry["step"],
         "val_accuracy": best_entry["val_accuracy"],
@@ -228,6 +229,7 @@ def _finish_seed(run: _SeedRun) -> dict:
         "test_samples": summary["samples"],
         "test_confusion": summary["confusion"],
         "test_per_task_type": summary["per_task_type"],
+        "test_per_negative_kind": summary["per_negative_kind"],
         "test_ranking": test.ranking,
         "history": history,
     }
