@@ -33,7 +33,8 @@ def test_a_limit_below_one_is_refused(synth_root, tmp_path, capsys, limit):
         main(build_args(synth_root, tmp_path / "out", "--limit", limit))
     assert exit_info.value.code == 2
     error = capsys.readouterr().err
-    assert error == f"alfredfc build: error: argument --limit: must be at least 1, got {limit}\n"
+    assert error.startswith(f"alfredfc build: error: argument --limit: must be at least 1, got {limit} (")
+    assert error.count("\n") == 1  # one line: the flag, the value, the range, the bound's reason
     assert not (tmp_path / "out").exists()
 
 
