@@ -18,6 +18,9 @@ the stages call nothing else):
   ``box_geometry``;
 - ``regions_for_boxes(frames, boxes, classes)``: ``FrameRegions`` at given frame boxes, in the given order (score 1,
   the given classes, features from the same head): the oracle's regions;
+- ``has_mask_head`` and ``type_masks(frame, object_type)``: whether the weights are a Mask R-CNN's, and then the
+  ``TypeMasks`` of a frame's detections of one type (class names as ``class_names``), for ``mask.source =
+  "detector"``;
 - ``describe()``: the JSON object the manifest records as ``detector``; it names the backend, the weights (sha256)
   and every setting that changes a region, so two builds that describe their source alike have the same regions;
 - results never depend on batching, threads or the order of calls: the same frames give the same arrays (a build
@@ -37,7 +40,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from alfredfc.dataset.items import FrameRegions
+from alfredfc.dataset.items import FrameRegions, TypeMasks
 
 
 @runtime_checkable
@@ -45,6 +48,9 @@ class RegionSource(Protocol):
     """What the detect stage asks of a loaded region source (the module docstring's contract)."""
 
     class_names: Sequence[str]
+    has_mask_head: bool
+
+    def type_masks(self, frame: np.ndarray, object_type: str) -> TypeMasks: ...
 
     def detect(self, frames: Sequence[np.ndarray]) -> list[FrameRegions]: ...
 

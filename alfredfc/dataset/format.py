@@ -26,8 +26,9 @@ SPLITS = ("train", "val", "test")
 FRAMES = ("target", "destination")  # a region's frame; regions/frame.npy holds its index here
 FEATURE_DIM = 1024  # a region's feature: the detector's ReLU(fc6) (torchvision's TwoMLPHead)
 FEATURE_DTYPES = ("float16", "float32")  # output.features_dtype; the manifest's features_dtype names the build's
-REPLAY_MASK, ESTIMATED_MASK = "replay", "estimated"  # pairs.jsonl mask_method: the replay's instance mask, or estimated
-MASK_METHODS = (REPLAY_MASK, ESTIMATED_MASK)
+# pairs.jsonl mask_method: the replay's instance mask, the estimate, or a Mask R-CNN's mask (mask.source = "detector")
+REPLAY_MASK, ESTIMATED_MASK, DETECTED_MASK = "replay", "estimated", "detected"
+MASK_METHODS = (REPLAY_MASK, ESTIMATED_MASK, DETECTED_MASK)
 
 MANIFEST = "manifest.json"
 PAIRS = "pairs.jsonl"

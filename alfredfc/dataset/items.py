@@ -1,6 +1,7 @@
 """The items read from a dataset, numpy only: a frame's regions as a region source gives them (``FrameRegions``, the
-rows of ``regions/``), and a sample as a model reads it (``FetchCarryItem`` of ``RegionArrays``), which a build
-(``alfredfc.dataset.loader``) and an export (``alfredfc.export.reader``) both give, and which the export writes."""
+rows of ``regions/``; ``TypeMasks``, a Mask R-CNN's masks of one type), and a sample as a model reads it
+(``FetchCarryItem`` of ``RegionArrays``), which a build (``alfredfc.dataset.loader``) and an export
+(``alfredfc.export.reader``) both give, and which the export writes."""
 
 from __future__ import annotations
 
@@ -23,6 +24,15 @@ class FrameRegions:
     classes: np.ndarray  # int64 [n]
     features: np.ndarray  # float32 [n, 1024], ReLU(fc6)
     geometry: np.ndarray  # float32 [n, 7], see box_geometry
+
+
+@dataclass(frozen=True, eq=False)
+class TypeMasks:
+    """A Mask R-CNN's detections of one type in a frame, in descending score (``RegionDetector.type_masks``)."""
+
+    boxes: np.ndarray  # float32 [n, 4], frame pixels
+    scores: np.ndarray  # float32 [n]
+    masks: np.ndarray  # bool [n, H, W]: the mask head's probability above 0.5 (torchvision's threshold)
 
 
 @dataclass(frozen=True)

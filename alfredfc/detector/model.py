@@ -32,6 +32,7 @@ bfloat16 where the runtime's float layers do. The choice and its measured speed 
 from __future__ import annotations
 
 import copy
+import threading
 from collections import OrderedDict
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -43,7 +44,7 @@ import torch
 import torchvision
 from torch.nn import functional as F
 from torch.nn.utils.fusion import fuse_conv_bn_weights
-from torchvision.models.detection import fasterrcnn_resnet50_fpn
+from torchvision.models.detection import MaskRCNN, fasterrcnn_resnet50_fpn, maskrcnn_resnet50_fpn
 from torchvision.models.detection.backbone_utils import resnet_fpn_backbone
 from torchvision.models.detection.faster_rcnn import FasterRCNN
 from torchvision.models.detection.rpn import AnchorGenerator, RPNHead, concat_box_prediction_layers
@@ -52,7 +53,7 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 
 from alfredfc.boxes import box_geometry
 from alfredfc.dataset.format import FEATURE_DIM
-from alfredfc.dataset.items import FrameRegions
+from alfredfc.dataset.items import FrameRegions, TypeMasks
 from alfredfc.detector.onnxruntime import OnnxRuntimeTrunk
 from alfredfc.detector.openvino import OpenVinoTrunk
 from alfredfc.detector.runtime import (
@@ -68,6 +69,7 @@ from alfredfc.recipe.detector import AMP_PRECISIONS, BACKBONES, DetectorConfig
 
 AMP_DTYPES = {device: getattr(torch, name) for device, name in AMP_PRECISIONS.items()}  # as torch dtypes
 RUNTIMES = {"onnxruntime": OnnxRuntimeTrunk, "openvino": OpenVinoTrunk}  # what runs a detector.backend's trunk
+MASK_THRESHOLD = 0.5  # a mask head's pixel probability that counts as the object (torchvision's evaluation's)
 
 
 class RegionDetector:
@@ -88,6 +90,7 @@ class RegionDetector:
         self.class_names = weights.class_names
         self._weights = weights
         self._calibration = calibration
+        self._mask_lock = threading.Lock()  # type_masks: the extract threads share the model, one frame at a time
         self._backbone_net = inference_backbone(model.backbone)
         # a runtime's trunk, and the names of the FPN maps among its outputs (torch: None, [])
         self._runtime, self._map_names = (
@@ -104,6 +107,27 @@ class RegionDetector:
         for batch in _same_shape_batches(frames, self.config.batch_size):
             results.extend(self._detect_batch(batch))
         return results
+
+    @property
+    def has_mask_head(self) -> bool:
+        return isinstance(self.model, MaskRCNN)
+
+    def type_masks(self, frame: np.ndarray, object_type: str) -> TypeMasks:
+        """The detections of ``object_type`` (by ``class_names``) in one RGB frame with their masks: torchvision's own
+        MaskRCNN forward of the loaded model (float32, whatever ``backend`` and ``amp`` say; regions do not use it)."""
+        if not self.has_mask_head:
+            raise RecipeError(f"{self._weights.path or self._weights.source}: no mask head (not a Mask R-CNN file)")
+        (frame,) = _check_frames([frame])
+        labels = torch.tensor([i for i, name in enumerate(self.class_names) if name == object_type], dtype=torch.int64)
+        with self._mask_lock, torch.inference_mode():
+            image = torch.from_numpy(frame).to(self.device).permute(2, 0, 1).float().div_(255.0)
+            found = self.model([image])[0]
+            keep = torch.isin(found["labels"], labels.to(self.device))
+            return TypeMasks(
+                boxes=found["boxes"][keep].cpu().numpy().astype(np.float32).reshape(-1, 4),
+                scores=found["scores"][keep].cpu().numpy().astype(np.float32),
+                masks=(found["masks"][keep, 0] > MASK_THRESHOLD).cpu().numpy(),
+            )
 
     def regions_for_boxes(
         self,
@@ -144,7 +168,7 @@ class RegionDetector:
         """What the manifest records about the detector."""
         weights = self._weights
         return {
-            "model": f"torchvision FasterRCNN, {self.config.backbone} FPN (v1, TwoMLPHead)",
+            "model": f"torchvision {type(self.model).__name__}, {self.config.backbone} FPN (v1, TwoMLPHead)",
             "backbone": self.config.backbone,
             "feature": "relu(fc6)",
             "torchvision_version": torchvision.__version__,
@@ -299,10 +323,12 @@ class RegionDetector:
         return results
 
 
-def detector_model(backbone: str, num_classes: int, anchors: str = "torchvision", **options) -> FasterRCNN:
-    """An untrained FasterRCNN v1 on ``backbone`` (see BACKBONES) with the RPN of the ``anchors`` layout
-    (``ANCHOR_LAYOUTS``: the generator and an ``RPNHead`` with as many anchors per location); ``options`` are
-    FasterRCNN's keyword arguments.
+def detector_model(
+    backbone: str, num_classes: int, anchors: str = "torchvision", masks: bool = False, **options
+) -> FasterRCNN:
+    """An untrained FasterRCNN v1 (with ``masks``, its MaskRCNN: torchvision's mask head) on ``backbone`` (see
+    BACKBONES) with the RPN of the ``anchors`` layout (``ANCHOR_LAYOUTS``: the generator and an ``RPNHead`` with as
+    many anchors per location); ``options`` are FasterRCNN's keyword arguments.
 
     Without pretrained weights torchvision uses trainable BatchNorm2d everywhere; the smaller backbones do the same,
     so one state-dict layout and one eps rule hold for all of them.
@@ -312,13 +338,14 @@ def detector_model(backbone: str, num_classes: int, anchors: str = "torchvision"
         options["rpn_anchor_generator"] = AnchorGenerator(sizes=layout.sizes, aspect_ratios=layout.aspect_ratios)
         options["rpn_head"] = RPNHead(256, layout.per_location())  # 256: the FPN's channels
     if backbone == "resnet50":
-        return fasterrcnn_resnet50_fpn(weights=None, weights_backbone=None, num_classes=num_classes, **options)
+        build = maskrcnn_resnet50_fpn if masks else fasterrcnn_resnet50_fpn
+        return build(weights=None, weights_backbone=None, num_classes=num_classes, **options)
     if backbone not in BACKBONES:
         raise ValueError(f"detector backbone must be one of {BACKBONES}, got {backbone!r}")
     features = resnet_fpn_backbone(
         backbone_name=backbone, weights=None, norm_layer=torch.nn.BatchNorm2d, trainable_layers=5
     )
-    return FasterRCNN(features, num_classes=num_classes, **options)
+    return (MaskRCNN if masks else FasterRCNN)(features, num_classes=num_classes, **options)
 
 
 def load_detector(
@@ -333,7 +360,7 @@ def load_detector(
     if device.type == "cuda" and not torch.cuda.is_available():
         raise RecipeError(f"detector device {config.device!r} asked for, but torch sees no CUDA device")
     weights = resolve_weights(config.weights, config.classes, config.random_init)
-    options = {**config.fasterrcnn_options(), "anchors": weights.layout.anchors}
+    options = {**config.fasterrcnn_options(), "anchors": weights.layout.anchors, "masks": weights.layout.mask_head}
     if weights.state_dict is None:
         with torch.random.fork_rng(devices=[]):  # seeded without touching the caller's generator
             torch.manual_seed(config.seed)
@@ -345,7 +372,8 @@ def load_detector(
         except RuntimeError as error:
             found = ", ".join(f"{k} {v}" for k, v in weights.layout.describe().items())
             raise DetectorWeightsError(
-                f"{weights.path}: does not fit a {config.backbone} FPN Faster R-CNN with the layout found "
+                f"{weights.path}: does not fit a {config.backbone} FPN {weights.layout.describe()['model']} with the "
+                "layout found "
                 f"({found}; is detector.backbone right?): {error}"
             ) from error
     for module in model.modules():

@@ -5,7 +5,8 @@ initialisation. Nothing here ever downloads (``alfredfc weights download`` does,
 
 A file's layout is read from its state dict (``WeightsLayout``): the class count from the box predictor, the anchors
 from the RPN head's ``cls_logits`` (3 per location: torchvision's; 32: ALFWorld's and FILM's, ``ANCHOR_LAYOUTS``),
-a Mask R-CNN's mask head (dropped: regions need the boxes and fc6 only), and frozen BatchNorm (no
+a Mask R-CNN's mask head (loaded with the rest; regions need the boxes and fc6 only, ``mask.source = "detector"``
+uses it), and frozen BatchNorm (no
 ``num_batches_tracked``: torchvision <= 0.8's ``FrozenBatchNorm2d``, eps 0, which every published ALFRED detector and
 torchvision's COCO v1 file were trained with). Anything else is refused, saying what was found.
 
@@ -30,7 +31,7 @@ from alfredfc.recipe.published import PUBLISHED_FILES
 
 CLASS_SCORE_KEY = "roi_heads.box_predictor.cls_score.weight"  # [num_classes, 1024] in every FasterRCNN state dict
 RPN_LOGITS_KEY = "rpn.head.cls_logits.weight"  # [anchors per location, 256, 1, 1]
-MASK_HEAD_PREFIXES = ("roi_heads.mask_head.", "roi_heads.mask_predictor.")  # a Mask R-CNN's, not used by regions
+MASK_HEAD_PREFIXES = ("roi_heads.mask_head.", "roi_heads.mask_predictor.")  # a Mask R-CNN's (mask.source)
 COCO_WEIGHTS = FasterRCNN_ResNet50_FPN_Weights.COCO_V1
 
 
@@ -59,12 +60,12 @@ class WeightsLayout:
 
     anchors: str  # an ANCHOR_LAYOUTS key
     num_classes: int
-    mask_head: bool  # a Mask R-CNN file (its mask head keys are dropped for regions)
+    mask_head: bool  # a Mask R-CNN file: the model is built with its mask head
     frozen_batch_norm: bool  # no num_batches_tracked: FrozenBatchNorm2d, eps 0
 
     def describe(self) -> dict[str, object]:
         return {
-            "model": "Mask R-CNN (mask head not used)" if self.mask_head else "Faster R-CNN",
+            "model": "Mask R-CNN" if self.mask_head else "Faster R-CNN",
             "anchors": self.anchors,
             "anchors_per_location": ANCHOR_LAYOUTS[self.anchors].per_location(),
             "num_classes": self.num_classes,
@@ -141,7 +142,7 @@ def resolve_weights(weights: Path | None, classes: Path | None, random_init: boo
 def file_weights(
     path: Path, names: tuple[str, ...], source: str, preset: str | None, batch_norm_eps: float | None = None
 ) -> DetectorWeights:
-    """A weights file read, its layout recognised and checked against the class names; the mask head dropped.
+    """A weights file read, its layout recognised and checked against the class names.
     ``batch_norm_eps`` None: 0 for frozen BatchNorm, 1e-5 otherwise (the module docstring)."""
     state = read_state_dict(path, DetectorWeightsError)
     layout = recognise_layout(state, path)
@@ -150,9 +151,8 @@ def file_weights(
             f"{path}: the weights have {layout.num_classes} classes but the class names list {len(names)}"
             + (f" (preset {preset!r})" if preset else "")
         )
-    regions_state = {k: v for k, v in state.items() if not k.startswith(MASK_HEAD_PREFIXES)}
     eps = batch_norm_eps if batch_norm_eps is not None else 0.0 if layout.frozen_batch_norm else 1e-5
-    return DetectorWeights(regions_state, names, source, path, sha256_file(path), eps, layout, preset)
+    return DetectorWeights(state, names, source, path, sha256_file(path), eps, layout, preset)
 
 
 def recognise_layout(state: Mapping[str, torch.Tensor], path: Path) -> WeightsLayout:

@@ -17,6 +17,8 @@ import numpy as np
 from alfredfc.alfred.records import FRAME_SIZE
 from alfredfc.boxes import box_iou
 from alfredfc.dataset.format import (
+    DETECTED_MASK,
+    ESTIMATED_MASK,
     FEATURE_DTYPES,
     FRAMES,
     MANIFEST_KEYS,
@@ -198,12 +200,15 @@ def _boxes_ok(boxes) -> bool:
 
 
 def check_masks(pairs: list[dict], mask_recipe: dict) -> list[str]:
-    """Each pair's mask confidence against its method and the recipe: replay masks are exact (1.0), a pair is
-    flagged mask_uncertain exactly when below mask.min_confidence, and none is when uncertain pairs are rejected."""
+    """Each pair's mask confidence against its method and the recipe: replay masks are exact (1.0), the others are
+    the recipe's mask.source's (an output built before the key: the estimate), a pair is flagged mask_uncertain
+    exactly when below mask.min_confidence, and none is when uncertain pairs are rejected."""
     problems = []
     threshold, policy = mask_recipe.get("min_confidence"), mask_recipe.get("uncertain")
     if not _type_ok(threshold, float) or policy not in UNCERTAIN_POLICIES:
         return [f"manifest.json: recipe mask.min_confidence {threshold!r} / mask.uncertain {policy!r} not usable"]
+    source = mask_recipe.get("source", "estimate")
+    unreplayed = DETECTED_MASK if source == "detector" else ESTIMATED_MASK
     for line, pair in enumerate(pairs, start=1):
         where = f"{PAIRS}:{line}"
         if not isinstance(pair, dict) or check_schema(where, pair, PAIR_FIELDS, OPTIONAL_PAIR_FIELDS):
@@ -211,6 +216,8 @@ def check_masks(pairs: list[dict], mask_recipe: dict) -> list[str]:
         method, confidence, flagged = pair["mask_method"], pair["mask_confidence"], pair["mask_uncertain"]
         if method not in MASK_METHODS:
             problems.append(f"{where}: mask_method {method!r} is not one of {', '.join(MASK_METHODS)}")
+        elif method not in (REPLAY_MASK, unreplayed):
+            problems.append(f"{where}: mask_method {method!r} in a build whose recipe has mask.source {source!r}")
         elif not 0.0 <= confidence <= 1.0 or (method == REPLAY_MASK and confidence != 1.0):
             problems.append(f"{where}: mask_confidence {confidence!r} is not in [0, 1] (1.0 for replay masks)")
         elif flagged != is_uncertain(confidence, threshold):

@@ -18,6 +18,8 @@ from alfredfc.recipe.detector import DetectorConfig
 from alfredfc.region_sources import REGION_SOURCES
 
 FILLS = ("zeros", "mean", "inpaint")  # what replaces the placed object's pixels (alfredfc.stages.mask)
+# what masks the placed object where no replay mask exists: the estimate from the frames, or a Mask R-CNN file's mask
+MASK_SOURCES = ("estimate", "detector")
 UNCERTAIN_POLICIES = ("reject", "keep")  # what happens to an estimated mask below min_confidence
 GROUP_BY = ("task", "episode", "scene")  # what never straddles two splits (alfredfc.stages.split)
 
@@ -64,9 +66,11 @@ class MaskConfig:
     fill: str = "zeros"  # one of FILLS
     min_confidence: float = ranged(0.75, "fraction")  # an estimated mask below it is uncertain
     uncertain: str = "reject"  # one of UNCERTAIN_POLICIES: reject the pair at stage mask, or keep it flagged
+    source: str = "estimate"  # one of MASK_SOURCES (alfredfc.stages.mask_detected for "detector")
 
     def __post_init__(self) -> None:
         check_choice("mask.fill", self.fill, FILLS)
+        check_choice("mask.source", self.source, MASK_SOURCES)
         check_choice("mask.uncertain", self.uncertain, UNCERTAIN_POLICIES)
 
 

@@ -122,7 +122,7 @@ def masks_section(stats: DatasetStats, contents: Contents) -> str:
     estimated = (
         ""
         if summary["min_confidence"] is None
-        else f" Estimated masks: confidence min {summary['min_confidence']:.2f}, mean "
+        else f" Estimated and detected masks: confidence min {summary['min_confidence']:.2f}, mean "
         f"{summary['mean_confidence']:.2f}, {summary['uncertain_kept']} kept flagged mask_uncertain."
     )
     return (

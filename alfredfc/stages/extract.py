@@ -3,8 +3,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import cv2
 import numpy as np
@@ -12,6 +13,7 @@ import numpy as np
 from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.records import PickPlacePair
 from alfredfc.alfred.walk import EpisodeScan
+from alfredfc.dataset.items import TypeMasks
 from alfredfc.errors import EpisodeError, MaskUncertain
 from alfredfc.recipe.build import MaskConfig, RegionsConfig
 from alfredfc.stages import oracle
@@ -34,12 +36,19 @@ class ExtractedPair:
     referent_boxes: list | None  # pick two, replayed: the target type's other object(s) in the target frame
 
 
+TypeMaskSource = Callable[[np.ndarray, str], TypeMasks]  # a frame and a type: its detections' masks (mask.source)
+
+
 def extract_or_reject(
-    scan: EpisodeScan, mask: MaskConfig, regions: RegionsConfig, class_names: Sequence[str]
+    scan: EpisodeScan,
+    mask: MaskConfig,
+    regions: RegionsConfig,
+    class_names: Sequence[str],
+    type_masks: TypeMaskSource | None = None,
 ) -> ExtractedPair | dict:
     """The extracted pair, or the reject line of an episode whose frames or masks cannot be used."""
     try:
-        return extract_pair(scan, mask, regions, class_names)
+        return extract_pair(scan, mask, regions, class_names, type_masks)
     except MaskUncertain as error:
         return {**reject_line(scan, "mask", "mask_uncertain", error.message), "mask_confidence": error.confidence}
     except EpisodeError as error:
@@ -55,18 +64,24 @@ def extract_or_reject(
 
 
 def extract_pair(
-    scan: EpisodeScan, mask: MaskConfig, regions: RegionsConfig, class_names: Sequence[str]
+    scan: EpisodeScan,
+    mask: MaskConfig,
+    regions: RegionsConfig,
+    class_names: Sequence[str],
+    type_masks: TypeMaskSource | None = None,
 ) -> ExtractedPair:
-    """Frames of the pair, the after-place frame with the placed object masked, and oracle boxes when asked."""
+    """Frames of the pair, the after-place frame with the placed object masked (by ``type_masks``' detections
+    where given and no replay mask exists), and oracle boxes when asked."""
     pair: PickPlacePair = scan.pair
     inputs = load_mask_inputs(pair)
-    masked = mask_placed_object(inputs, fill=mask.fill)
+    detect = None if type_masks is None else partial(type_masks, object_type=pair.object_type)
+    masked = mask_placed_object(inputs, fill=mask.fill, detect=detect)
     min_confidence = float(mask.min_confidence)
     uncertain = masked.uncertain(min_confidence)
     if uncertain and mask.uncertain == "reject":
         raise MaskUncertain(
             masked.confidence,
-            f"{inputs.source}: estimated mask confidence "
+            f"{inputs.source}: {masked.method} mask confidence "
             f"{masked.confidence:.3f} < mask.min_confidence {min_confidence}",
         )
     oracle_boxes = None

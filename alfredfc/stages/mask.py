@@ -11,6 +11,9 @@ Two ways to find them:
   raw frame's name.
 - ``estimated``: from the raw frames and the two interaction masks, with a measured confidence
   (``stages/mask_estimate.py``: each rule and what the real AI2-THOR frames showed).
+- ``detected`` (``mask.source = "detector"``, a Mask R-CNN weights file): where the estimate would be used, the mask
+  of the detection of the placed object's type that the receptacle box and the estimate agree on, its score as the
+  confidence (``stages/mask_detected.py``).
 
 In a pick-two episode's second placement the first object of the type already sits on the receptacle; a replay
 mask fills every object of that type too (``MaskInputs.also_masked_type``: by type, since a replay's object ids need
@@ -25,15 +28,18 @@ which ``validate`` checks the flag.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from alfredfc.alfred.trajectory import object_type
-from alfredfc.dataset.format import ESTIMATED_MASK, REPLAY_MASK
+from alfredfc.dataset.format import DETECTED_MASK, ESTIMATED_MASK, REPLAY_MASK
+from alfredfc.dataset.items import TypeMasks
 from alfredfc.errors import EpisodeError
 from alfredfc.recipe.build import FILLS
+from alfredfc.stages.mask_detected import detected_mask
 from alfredfc.stages.mask_estimate import estimate_mask
 from alfredfc.stages.mask_fill import fill_region
 from alfredfc.stages.mask_inputs import MaskInputs, check_frames
@@ -47,7 +53,7 @@ class MaskedFrame:
     object_mask: np.ndarray  # bool HxW
     method: str  # one of dataset.format.MASK_METHODS
     fill: str
-    confidence: float  # 1.0 for replay masks (exact); MaskEstimate.confidence for estimates
+    confidence: float  # 1.0 for replay masks (exact); MaskEstimate.confidence for estimates; a detection's score
 
     @property
     def recorded_confidence(self) -> float:
@@ -67,19 +73,26 @@ def is_uncertain(recorded_confidence: float, min_confidence: float) -> bool:
     return recorded_confidence < min_confidence
 
 
-def mask_placed_object(inputs: MaskInputs, fill: str = "zeros") -> MaskedFrame:
-    """The after-place frame with the placed object filled; exact when an instance mask is given.
+def mask_placed_object(
+    inputs: MaskInputs, fill: str = "zeros", detect: Callable[[np.ndarray], TypeMasks] | None = None
+) -> MaskedFrame:
+    """The after-place frame with the placed object filled; exact when an instance mask is given; with ``detect``
+    (the after-place frame's detections of the placed object's type) the detected mask replaces the estimate's.
 
-    EpisodeError 'mask_not_found' when the estimate finds no placed object or the replay colours lack its id.
+    EpisodeError 'mask_not_found' when the estimate finds no placed object or the replay colours lack its id,
+    'mask_not_detected' when no detection agrees with the estimate.
     """
     if fill not in FILLS:
         raise ValueError(f"fill must be one of {FILLS}, got {fill!r}")
     check_frames(inputs)
     if inputs.instance_mask is not None:
         object_mask, method, confidence = replay_mask(inputs), REPLAY_MASK, 1.0
-    else:
+    elif detect is None:
         estimate = estimate_mask(inputs)
         object_mask, method, confidence = estimate.mask, ESTIMATED_MASK, estimate.confidence
+    else:
+        object_mask, confidence = detected_mask(inputs, estimate_mask(inputs).mask, detect(inputs.after_place))
+        method = DETECTED_MASK
     return MaskedFrame(fill_region(inputs.after_place, object_mask, fill), object_mask, method, fill, confidence)
 
 

@@ -32,7 +32,7 @@ from tqdm import tqdm
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.format import FORMAT_VERSION, PAIRS, REJECTS, read_manifest
 from alfredfc.dataset.io import read_jsonl, write_jsonl_atomic
-from alfredfc.errors import BuildError
+from alfredfc.errors import BuildError, RecipeError
 from alfredfc.recipe import recipe_dict
 from alfredfc.recipe.build import BuildRecipe
 from alfredfc.region_sources import REGION_SOURCES
@@ -179,6 +179,11 @@ def _chunks_and_finish(
         detector = REGION_SOURCES[recipe.regions.source].load(recipe.detector, usable, store.work / "detector")
     seconds["load detector"] = time.perf_counter() - started
     if detector is not None:
+        if recipe.mask.source == "detector" and not detector.has_mask_head:
+            raise RecipeError(
+                "mask.source = 'detector' needs a Mask R-CNN weights file (--detector-weights: MOCA's, E.T.'s, "
+                f"ALFWorld's, FILM's); the detector loaded has no mask head ({detector.describe()['weights_source']})"
+            )
         store.write_detector(detector.describe())
     for stage in ("extract", "detect"):
         seconds[stage] = 0.0

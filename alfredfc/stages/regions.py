@@ -36,7 +36,10 @@ def make_chunk(
     """Chunk ``index`` of ``scans`` into ``store``; the wall seconds of extract and detect are added to ``seconds``."""
     started = time.perf_counter()
     extracted, entries = [], []
-    extract = partial(extract_or_reject, mask=mask, regions=regions_config, class_names=detector.class_names)
+    type_masks = detector.type_masks if mask.source == "detector" else None
+    extract = partial(
+        extract_or_reject, mask=mask, regions=regions_config, class_names=detector.class_names, type_masks=type_masks
+    )
     for result in pool.map(extract, scans):
         if isinstance(result, ExtractedPair):
             extracted.append(result)

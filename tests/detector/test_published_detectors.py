@@ -22,14 +22,19 @@ from torchvision.models.detection.backbone_utils import _resnet_fpn_extractor
 from torchvision.models.detection.rpn import AnchorGenerator, RPNHead
 from torchvision.ops.misc import FrozenBatchNorm2d
 
+from alfredfc.alfred.frames import frame_path, load_frame
 from alfredfc.alfred.types import OBJECT_TYPES
+from alfredfc.alfred.walk import walk_episodes
 from alfredfc.cli import main
 from alfredfc.detector.model import load_detector
 from alfredfc.detector.weights import ANCHOR_LAYOUTS, coco_class_names
-from alfredfc.errors import DetectorWeightsError
+from alfredfc.errors import DetectorWeightsError, RecipeError
+from alfredfc.recipe.build import MaskConfig, RegionsConfig
 from alfredfc.recipe.classes import save_class_names
 from alfredfc.recipe.detector import DetectorConfig
 from alfredfc.recipe.published import CLASS_PRESETS, COCO_CLASSES, named_types
+from alfredfc.stages.extract import ExtractedPair, extract_or_reject
+from alfredfc.stages.mask import recorded
 
 # publisher -> (its preset, anchors, torch < 1.6 legacy file format)
 PUBLISHERS = {
@@ -126,7 +131,7 @@ def test_each_publishers_file_loads_strictly_with_its_layout(fakes, publisher):
     described = detector.describe()
     assert described["classes_preset"] == preset and described["num_classes"] == len(CLASS_PRESETS[preset].names)
     assert described["layout"] == {
-        "model": "Mask R-CNN (mask head not used)",
+        "model": "Mask R-CNN",
         "anchors": anchors,
         "anchors_per_location": 3 if anchors == "torchvision" else 32,
         "num_classes": len(CLASS_PRESETS[preset].names),
@@ -240,3 +245,98 @@ def test_detector_eval_runs_a_published_file_end_to_end(fakes, synth_root, tmp_p
     assert "ground truth found at IoU >= 0.7" in capsys.readouterr().out
     evaluation = json.loads(figures.read_text())
     assert set(evaluation["coco"]) >= {"AP", "AP50"} and evaluation["recall"]["train"]["pairs"] > 0
+
+
+# ---------------------------------------------------------------- the mask head as the placed object's mask source
+
+MASK_SOURCE = ("--set", "mask.source=detector")
+
+
+def answering_file(path, types: list[str]) -> float:
+    """MOCA's layout whose heads are made to answer: every proposal scores each of ``types`` alike (the box
+    predictor's class weights zeroed, their biases 8) and every mask fills its box (the mask logits 8); the score each
+    detection gets."""
+    names = CLASS_PRESETS["moca"].names
+    model = publisher_model(len(names), "torchvision")
+    predictor, masks = model.roi_heads.box_predictor.cls_score, model.roi_heads.mask_predictor.mask_fcn_logits
+    with torch.no_grad():
+        predictor.weight.zero_()
+        predictor.bias.zero_()
+        predictor.bias[[names.index(t) for t in types]] = 8.0
+        masks.weight.zero_()
+        masks.bias.fill_(8.0)
+    torch.save(legacy_state_dict(model), path, _use_new_zipfile_serialization=False)
+    return float(torch.softmax(predictor.bias.detach(), 0)[names.index(types[0])])
+
+
+@pytest.fixture(scope="module")
+def unreplayed(tmp_path_factory):
+    """A synthetic root without replay masks (where a mask source is used) and a MOCA-layout file answering its
+    target types."""
+    folder = tmp_path_factory.mktemp("unreplayed")
+    assert main(["synth", "--out", str(folder / "root"), "--episodes", "8", "--seed", "7"]) == 0
+    scans = [s for s in walk_episodes(folder / "root") if s.status == "ok"]
+    score = answering_file(folder / "moca.pth", sorted({s.pair.object_type for s in scans}))
+    return folder, scans, score
+
+
+def test_the_mask_head_gives_each_detection_of_a_type_its_mask(unreplayed):
+    folder, scans, score = unreplayed
+    detector = load_detector(DetectorConfig(weights=folder / "moca.pth", classes="moca", **SMALL))
+    assert detector.has_mask_head and detector.describe()["model"].startswith("torchvision MaskRCNN")
+    pair = scans[0].pair
+    after = load_frame(frame_path(pair.episode, pair.put.last_image))
+    found = detector.type_masks(after, pair.object_type)
+    assert len(found.boxes) and np.allclose(found.scores, score, atol=1e-5)
+    assert found.masks.shape == (len(found.boxes), 300, 300) and found.masks.dtype == bool
+    for box, mask in zip(found.boxes, found.masks):  # a mask answering 1 everywhere fills its box, and only it
+        ys, xs = np.nonzero(mask)
+        assert abs(xs.min() - box[0]) <= 1.5 and abs(xs.max() + 1 - box[2]) <= 1.5, box
+        assert abs(ys.min() - box[1]) <= 1.5 and abs(ys.max() + 1 - box[3]) <= 1.5, box
+    unanswered = next(t for t in OBJECT_TYPES if t not in {s.pair.object_type for s in scans})
+    assert len(detector.type_masks(after, unanswered).boxes) == 0
+
+
+def test_a_detected_mask_is_kept_or_rejected_by_the_estimates_rule(unreplayed):
+    folder, scans, score = unreplayed
+    detector = load_detector(DetectorConfig(weights=folder / "moca.pth", classes="moca", **SMALL))
+    names, regions = detector.class_names, RegionsConfig()
+    results = [extract_or_reject(s, MaskConfig(min_confidence=0.1), regions, names, detector.type_masks) for s in scans]
+    kept = [r for r in results if isinstance(r, ExtractedPair)]
+    assert kept and all(r.mask_method == "detected" and r.mask_confidence == recorded(score) for r in kept)
+    assert {r["reason"] for r in results if not isinstance(r, ExtractedPair)} <= {"mask_not_detected"}
+    scan = kept[0].scan
+    rejected = extract_or_reject(scan, MaskConfig(min_confidence=0.5), regions, names, detector.type_masks)
+    assert rejected["reason"] == "mask_uncertain" and rejected["mask_confidence"] == pytest.approx(score)
+    assert "detected mask confidence 0.124 < mask.min_confidence 0.5" in rejected["message"]
+    flagged = extract_or_reject(
+        scan, MaskConfig(min_confidence=0.5, uncertain="keep"), regions, names, detector.type_masks
+    )
+    assert flagged.mask_uncertain and flagged.mask_method == "detected"
+    estimated = extract_or_reject(scan, MaskConfig(min_confidence=0.1), regions, names)
+    assert estimated.mask_method == "estimated" and not np.array_equal(estimated.destination, kept[0].destination)
+
+
+@pytest.mark.slow
+def test_cli_builds_with_the_mask_heads_masks(unreplayed, tmp_path, capsys):
+    folder, _, score = unreplayed
+    out = tmp_path / "detected"
+    argv = detector_build_args(folder / "root", out, folder / "moca.pth", "moca")
+    assert main([*argv, *MASK_SOURCE, "--set", "mask.min_confidence=0.1"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["recipe"]["mask"]["source"] == "detector"
+    pairs = [json.loads(line) for line in (out / "pairs.jsonl").read_text().splitlines()]
+    assert pairs and {(p["mask_method"], p["mask_confidence"]) for p in pairs} == {("detected", recorded(score))}
+    assert main(["validate", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["stats", str(out)]) == 0
+    assert f"masks: replay 0, estimated 0, detected {len(pairs)} (confidence min 0.12" in capsys.readouterr().out
+
+
+def test_the_detector_mask_source_needs_a_mask_head(unreplayed, tmp_path, capsys):
+    folder, _, _ = unreplayed
+    assert main([*build_args(folder / "root", tmp_path / "out"), *MASK_SOURCE]) != 0
+    assert "mask.source = 'detector' needs a Mask R-CNN weights file" in capsys.readouterr().err
+    faster = load_detector(DetectorConfig(random_init=True, **SMALL))
+    with pytest.raises(RecipeError, match="no mask head"):
+        faster.type_masks(np.zeros((300, 300, 3), np.uint8), "Apple")
