@@ -425,6 +425,13 @@ RULES = [
         ),
         "pairs.jsonl:1: an uncertain mask (confidence 0.5) kept while mask.uncertain is 'reject'",
     ),
+    (
+        "mask source",
+        lambda out: _lines(
+            out, "pairs.jsonl", lambda rows: rows[0].update(mask_method="detected", mask_confidence=0.9)
+        ),
+        "pairs.jsonl:1: mask_method 'detected' in a build whose recipe has mask.source 'estimate'",
+    ),
 ]
 
 
