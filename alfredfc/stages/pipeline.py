@@ -179,12 +179,13 @@ def _chunks_and_finish(
         detector = REGION_SOURCES[recipe.regions.source].load(recipe.detector, usable, store.work / "detector")
     seconds["load detector"] = time.perf_counter() - started
     if detector is not None:
+        description = detector.describe()
         if recipe.mask.source == "detector" and not detector.has_mask_head:
             raise RecipeError(
                 "mask.source = 'detector' needs a Mask R-CNN weights file (--detector-weights: MOCA's, E.T.'s, "
-                f"ALFWorld's, FILM's); the detector loaded has no mask head ({detector.describe()['weights_source']})"
+                f"ALFWorld's, FILM's); the detector loaded has no mask head ({description['weights_source']})"
             )
-        store.write_detector(detector.describe())
+        store.write_detector(description)
     for stage in ("extract", "detect"):
         seconds[stage] = 0.0
     with ThreadPoolExecutor(max_workers=max(1, request.workers)) as pool:
