@@ -32,7 +32,7 @@ from tqdm import tqdm
 from alfredfc.alfred.walk import walk_episodes
 from alfredfc.dataset.format import FORMAT_VERSION, PAIRS, REJECTS, read_manifest
 from alfredfc.dataset.io import read_jsonl, write_jsonl_atomic
-from alfredfc.errors import BuildError
+from alfredfc.errors import BuildError, RecipeError
 from alfredfc.recipe import recipe_dict
 from alfredfc.recipe.build import BuildRecipe
 from alfredfc.region_sources import REGION_SOURCES
@@ -179,7 +179,13 @@ def _chunks_and_finish(
         detector = REGION_SOURCES[recipe.regions.source].load(recipe.detector, usable, store.work / "detector")
     seconds["load detector"] = time.perf_counter() - started
     if detector is not None:
-        store.write_detector(detector.describe())
+        description = detector.describe()
+        if recipe.mask.source == "detector" and not detector.has_mask_head:
+            raise RecipeError(
+                "mask.source = 'detector' needs a Mask R-CNN weights file (--detector-weights: MOCA's, E.T.'s, "
+                f"ALFWorld's, FILM's); the detector loaded has no mask head ({description['weights_source']})"
+            )
+        store.write_detector(description)
     for stage in ("extract", "detect"):
         seconds[stage] = 0.0
     with ThreadPoolExecutor(max_workers=max(1, request.workers)) as pool:
