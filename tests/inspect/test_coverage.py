@@ -50,18 +50,19 @@ def scan_coverage(capsys, *args) -> dict:
 
 
 def test_scan_and_stats_show_the_coverage_of_the_recipes_classes(tmp_path, capsys):
-    """The vendored real files: 11 pairs; COCO names one target and destination pair (a ButterKnife into a Cup)."""
+    """The vendored real files: 12 pairs; COCO names both types of the two movable-receptacle pairs (a Cup carried
+    to a SinkBasin) and no other pair's."""
     coco = scan_coverage(capsys)
     assert coco["classes"] == "coco" and coco["task_types"]["all"] == {
-        "pairs": 11,
-        "target": 1,
-        "destination": 2,
-        "both": 1,
+        "pairs": 12,
+        "target": 2,
+        "destination": 3,
+        "both": 2,
     }
     assert coco["unnamed_destinations"]["GarbageCan"] == 4 and "Toilet" not in coco["unnamed_destinations"]
     assert list(coco["task_types"])[:2] == ["pick_and_place_simple", "pick_two_obj_and_place"]
     moca = scan_coverage(capsys, "--detector-classes", "moca")
-    assert moca["task_types"]["all"]["both"] == 11 and not moca["unnamed_targets"]
+    assert moca["task_types"]["all"]["both"] == 12 and not moca["unnamed_targets"]
     names = tmp_path / "mine.classes.txt"
     save_class_names(names, ["__background__", "SoapBottle", "Toilet"])
     mine = scan_coverage(capsys, "--detector-classes", str(names))
@@ -94,8 +95,9 @@ REAL_ALFRED_FC = {
     "alfworld-receptacles": (0, 1005, 0),
     "film-receptacles": (0, 1005, 0),
 }
-# both types named in ALFRED-fc+'s test pool (valid_seen + valid_unseen of the six types: 471 pairs)
-REAL_TEST_POOL_PLUS = {"coco": 44, "moca": 471, "et": 471, "alfworld-objects": 64}
+# both types named in ALFRED-fc+'s test pool (valid_seen + valid_unseen of the six types: 474 pairs; a movable-
+# receptacle pair is the receptacle to parent_target since issue 32, so no ALFWorld object list names both)
+REAL_TEST_POOL_PLUS = {"coco": 36, "moca": 474, "et": 474, "alfworld-objects": 0}
 REAL_TEST_POOL_PLUS |= {"alfworld-receptacles": 0, "film-receptacles": 0}
 
 
@@ -113,7 +115,7 @@ def test_the_documented_coverage_of_the_real_json():
         row = found.task_types["pick_and_place_simple"]
         assert (row.pairs, row.target, row.destination, row.both) == (1088, target, destination, both), classes
         valid = coverage([p for p in pairs if p[1] != "train"], names, classes).task_types["all"]
-        assert valid.pairs == 471 and valid.both == REAL_TEST_POOL_PLUS[classes], classes
+        assert valid.pairs == 474 and valid.both == REAL_TEST_POOL_PLUS[classes], classes
     # DATASHEET.md "Which detector the paper's counts need": the instructions of the pairs COCO's classes name
     named = named_types(COCO_CLASSES)
     simple = [s for s in scans if s.episode.task_type == "pick_and_place_simple"]
