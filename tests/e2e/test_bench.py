@@ -273,8 +273,9 @@ def test_bench_referents_counts_the_real_trials_clear_misses(tmp_path):
         for line in lines[:-1]
     ]
     assert all(rows) and len(rows) == 3, lines
+    # both placements of the pick-two trial build with replay masks (issue 32), each with its referents known
     assert [(r.group(1), r.group(3)) for r in rows if r.group(1).startswith("pick_two")] == [
-        ("pick_two_obj_and_place", "1")
+        ("pick_two_obj_and_place", "2")
     ]
     assert lines[-1] == (
         f"summary: target clear misses of the target's class {sum(int(r.group(5)) for r in rows)} "
