@@ -84,6 +84,7 @@ def test_the_wheel_carries_the_recipes_and_the_manifest_and_finds_them(tmp_path)
         "alfredfc/model/bert-base-uncased-vocab.txt",
         "alfredfc/model/LICENSE-BERT-VOCAB.txt",
         "alfredfc/export/LICENSE-ALFRED",
+        "alfredfc/report/report.css",  # the page's stylesheet, package data
         "alfredfc/datasheet/DATASHEET.md",
     } <= names
     top_level = {name for name in names if name.startswith("alfredfc/datasheet/")}
