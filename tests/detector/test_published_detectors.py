@@ -297,6 +297,7 @@ def test_the_mask_head_gives_each_detection_of_a_type_its_mask(unreplayed):
     assert len(detector.type_masks(after, unanswered).boxes) == 0
 
 
+@pytest.mark.slow
 def test_a_detected_mask_is_kept_or_rejected_by_the_estimates_rule(unreplayed):
     folder, scans, score = unreplayed
     detector = load_detector(DetectorConfig(weights=folder / "moca.pth", classes="moca", **SMALL))

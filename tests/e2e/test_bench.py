@@ -120,6 +120,7 @@ def test_bench_detect_takes_frames_and_ground_truth_from_a_root_and_measures_the
     assert re.fullmatch(r"summary: openvino-bf16 \d+\.\d\dx float32, \d+\.\d% matched", lines[-1])
 
 
+@pytest.mark.slow
 def test_bench_labels_compares_two_builds_region_by_region(tmp_path):
     first = write_tiny_dataset(tmp_path / "first", seed=0, pairs=(4, 2, 2))
     second = write_tiny_dataset(tmp_path / "second", seed=0, pairs=(4, 2, 2))
@@ -134,12 +135,14 @@ def test_bench_labels_compares_two_builds_region_by_region(tmp_path):
     assert share < 100.0
 
 
+@pytest.mark.slow
 def test_bench_build_reports_each_size():
     lines = run_bench("bench_build.py", "--episodes", "2", "3", "--min-size", "96", "--backbone", "resnet18")
     assert [line.split(",")[0] for line in lines[-3:-1]] == ["2 episodes", "3 episodes"]
     assert "s/pair" in lines[-1] and "peak RSS" in lines[-1] and "non-detect share" in lines[-1]
 
 
+@pytest.mark.slow
 def test_bench_build_compares_backends():
     pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
@@ -231,6 +234,7 @@ def test_bench_rank_compares_shefu_with_the_baseline(tmp_path):
     assert "M=3 N=4: shefu" in summary and "tdu / shefu =" in summary
 
 
+@pytest.mark.slow
 def test_bench_negatives_on_the_real_json(shared_alfred):
     lines = run_bench("bench_negatives.py", "--alfred-root", str(shared_alfred), "--seeds", "1")
     after = next(line for line in lines if line.startswith("after seed 0"))
@@ -283,6 +287,7 @@ def test_bench_referents_counts_the_real_trials_clear_misses(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_bench_cues_measures_the_clear_misses_area_against_the_true_regions(built_dataset):
     lines = run_bench("bench_cues.py", str(built_dataset))
     frames = [
