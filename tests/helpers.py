@@ -454,3 +454,17 @@ def cli_environment() -> dict:
         "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
         "OMP_NUM_THREADS": "2",
     }
+
+
+def real_trials_plus_build(out: Path) -> list[str]:
+    """The argv of a build of ../shared/alfred-real-pixels through the six placement task types (the demo recipe)."""
+    from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
+
+    six = json.dumps(list(PLACEMENT_TASK_TYPES))
+    root, recipe = SHARED / "alfred-real-pixels", REPO / "recipes" / "demo.toml"
+    return ["build", "--alfred-root", str(root), "--out", str(out), "--recipe", str(recipe)] + [
+        "--set",
+        f"source.task_types={six}",
+        "--threads",
+        "2",
+    ]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, SHARED, VENDORED_JSON, needs_shared
+from helpers import SHARED, VENDORED_JSON, needs_shared, real_trials_plus_build
 
 from alfredfc.cli import main
 
@@ -210,25 +210,7 @@ def test_alfred_fc_plus_builds_the_real_trials_keyed_by_placement(tmp_path, caps
     """The real frames of a pick_heat, a pick_two and a pick_clean trial through the ALFRED-fc+ task types: pairs and
     rejects keyed by (episode, placement), every placement in exactly one of them, and the build validates."""
     out = tmp_path / "plus"
-    six = json.dumps(list(SIX_TYPES))
-    assert (
-        main(
-            [
-                "build",
-                "--alfred-root",
-                str(SHARED / "alfred-real-pixels"),
-                "--out",
-                str(out),
-                "--recipe",
-                str(REPO / "recipes" / "demo.toml"),
-                "--set",
-                f"source.task_types={six}",
-                "--threads",
-                "2",
-            ]
-        )
-        == 0
-    )
+    assert main(real_trials_plus_build(out)) == 0
     pairs = [json.loads(line) for line in (out / "pairs.jsonl").read_text().splitlines()]
     rejects = [json.loads(line) for line in (out / "rejects.jsonl").read_text().splitlines()]
     keys = sorted(

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
-import json
 import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from helpers import BOX_NOISE_PX, FEATURE_NOISE, SCORE_NOISE, SHARED, needs_shared, write_tiny_dataset
+from helpers import (
+    BOX_NOISE_PX,
+    FEATURE_NOISE,
+    SCORE_NOISE,
+    needs_shared,
+    real_trials_plus_build,
+    write_tiny_dataset,
+)
 
-from alfredfc.alfred.pairs import PLACEMENT_TASK_TYPES
 from alfredfc.cli import main
 from alfredfc.paths import RECIPES_DIR
 
@@ -248,25 +253,7 @@ def test_bench_referents_counts_the_real_trials_clear_misses(tmp_path):
     """The real trials built with the six task types (oracle regions): one line per task type, the pick-two pair's
     referents known, and the summary the sum of the lines."""
     out = tmp_path / "plus"
-    six = json.dumps(list(PLACEMENT_TASK_TYPES))
-    assert (
-        main(
-            [
-                "build",
-                "--alfred-root",
-                str(SHARED / "alfred-real-pixels"),
-                "--out",
-                str(out),
-                "--recipe",
-                str(RECIPES_DIR / "demo.toml"),
-                "--set",
-                f"source.task_types={six}",
-                "--threads",
-                "2",
-            ]
-        )
-        == 0
-    )
+    assert main(real_trials_plus_build(out)) == 0
     lines = run_bench("bench_referents.py", str(out))
     rows = [
         re.search(
