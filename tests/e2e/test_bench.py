@@ -228,7 +228,10 @@ def test_bench_synth_reports_episodes_per_second():
         found = re.fullmatch(rf"replay_masks=(True|False): 2 episodes in {NUMBER} s = {NUMBER} episodes/s", line)
         assert found, line
         seconds, rate = float(found.group(2)), float(found.group(3))
-        assert seconds > 0 and rate == pytest.approx(2 / seconds, rel=0.05, abs=0.1)
+        # the seconds are printed to 0.01 and the rate to 0.1, each from the unrounded time: the rate lies within
+        # what the two roundings allow (at 0.09 s, 2 / 0.085 to 2 / 0.095, and 0.05 either side)
+        low, high = 2 / (seconds + 0.005) - 0.05, 2 / max(seconds - 0.005, 1e-9) + 0.05
+        assert seconds > 0 and low <= rate <= high, line
         rates[found.group(1)] = found.group(3)
     assert lines[-1] == f"summary: {rates['False']} episodes/s without replay masks, {rates['True']} with them"
 
