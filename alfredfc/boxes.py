@@ -17,8 +17,7 @@ def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """IoU of every box of ``a`` [n, 4] with every box of ``b`` [m, 4], as float64 [n, m]."""
     a = _as_boxes(a, "a")
     b = _as_boxes(b, "b")
-    area_a = (a[:, 2] - a[:, 0]).clip(min=0) * (a[:, 3] - a[:, 1]).clip(min=0)
-    area_b = (b[:, 2] - b[:, 0]).clip(min=0) * (b[:, 3] - b[:, 1]).clip(min=0)
+    area_a, area_b = box_areas(a), box_areas(b)
     width = (np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])).clip(min=0)
     height = (np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])).clip(min=0)
     intersection = width * height
@@ -26,6 +25,12 @@ def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     iou = np.zeros_like(union)
     np.divide(intersection, union, out=iou, where=union > 0)
     return iou
+
+
+def box_areas(boxes: np.ndarray) -> np.ndarray:
+    """The area of every box [n, 4] (zero for an empty one), as float64 [n]."""
+    boxes = _as_boxes(boxes, "boxes")
+    return (boxes[:, 2] - boxes[:, 0]).clip(min=0) * (boxes[:, 3] - boxes[:, 1]).clip(min=0)
 
 
 def box_geometry(boxes: np.ndarray, width: int, height: int) -> np.ndarray:

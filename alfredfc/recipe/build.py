@@ -98,6 +98,9 @@ class MaskConfig:
 
 REGION_NEGATIVE_SIDES = ("both-candidates", "target", "destination", "either")
 INSTRUCTION_PARTNERS = ("disjoint-types", "other-type-pair")
+# which clear miss a region negative takes: any at random (the paper names no rule), or, ours, the one nearest in
+# box area to the true region, so that a box's size does not give the answer away (issue 35)
+CLEAR_MISSES = ("random", "area-matched")
 # how builds made negatives before region_negative and instruction_partners were recipe keys
 EARLIER_RULES = {"region_negative": "either", "instruction_partners": "disjoint-types"}
 
@@ -113,6 +116,7 @@ class SampleConfig:
     balance_ratio: float = ranged(1.0, "balance")  # negatives per positive
     region_negative: str = "both-candidates"  # which candidates a region negative replaces (REGION_NEGATIVE_SIDES)
     instruction_partners: str = "disjoint-types"  # episodes a swapped instruction may come from
+    clear_miss: str = "random"  # one of CLEAR_MISSES: which clear miss a negative takes
     negative_kinds: Mapping[str, float] = field(  # kind name -> proportion; equal by default
         default_factory=lambda: {kind.name: 1 / len(NEGATIVE_KINDS) for kind in NEGATIVE_KINDS}
     )
@@ -138,6 +142,8 @@ class SampleConfig:
             raise ValueError(
                 f"instruction_partners {self.instruction_partners!r} is not one of {', '.join(INSTRUCTION_PARTNERS)}"
             )
+
+        check_choice("samples.clear_miss", self.clear_miss, CLEAR_MISSES)
 
     def region_sides(self) -> tuple[tuple[int, int], ...]:
         """The (target, destination) region labels of a negative with clear misses (``SampleKind.regions`` None)."""

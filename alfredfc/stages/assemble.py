@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 import alfredfc
 from alfredfc.alfred.walk import EpisodeScan
+from alfredfc.boxes import box_areas
 from alfredfc.dataset.format import (
     FORMAT_VERSION,
     MANIFEST,
@@ -154,6 +155,8 @@ def pair_candidates(
                 destination_rows=np.arange(d0, d1),
                 destination_ious=np.asarray(iou[d0:d1], np.float64),
                 target_referent=referent,
+                target_areas=box_areas(boxes[t0:t1]),
+                destination_areas=box_areas(boxes[d0:d1]),
             )
         )
     return candidates

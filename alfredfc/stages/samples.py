@@ -15,6 +15,10 @@ paper's three), each kind in its ``negative_kinds`` proportion:
   ``other-type-pair``: any episode whose (object type, receptacle type) differs;
 - ``both``: the two at once.
 
+Which clear miss a negative takes (``clear_miss``): ``random``, any (the paper names no rule), or, ours,
+``area-matched``, the one nearest in box area to the frame's true region first (the next nearest once that one is
+used with the instruction), so that a box's size does not tell a clear miss from the true region.
+
 Why every negative is wrong in both modes by default: the paper's counts (TP 453, TN 662, FP 24, FN 233 over
 2 x 686 per-mode decisions) give TP + FN = 686 = TN + FP on a balanced test set, so no negative keeps a positive
 per-mode label; the ``target`` rule left every region negative's destination true and never showed the
@@ -40,6 +44,7 @@ comes from, and ``repeat_idx`` indexes ``instruction_episode``'s annotations.
 from __future__ import annotations
 
 import hashlib
+import itertools
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -73,6 +78,9 @@ class PairCandidates:
     destination_ious: np.ndarray
     # per target row: it lies on another true referent (label.other_referent), so never a clear miss; None: none known
     target_referent: np.ndarray | None = None
+    # per row, its box area in pixels (needed by clear_miss = "area-matched"); None: not known
+    target_areas: np.ndarray | None = None
+    destination_areas: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for frame in ("target", "destination"):
@@ -82,11 +90,17 @@ class PairCandidates:
                     f"pair {self.pair_index} ({self.episode}): {frame}_rows {np.shape(rows)} and "
                     f"{frame}_ious {np.shape(ious)} must be 1-d of the same length"
                 )
-        if self.target_referent is not None and np.shape(self.target_referent) != np.shape(self.target_rows):
-            raise ValueError(
-                f"pair {self.pair_index} ({self.episode}): target_referent "
-                f"{np.shape(self.target_referent)} must match target_rows {np.shape(self.target_rows)}"
-            )
+        for name, rows in (
+            ("target_referent", self.target_rows),
+            ("target_areas", self.target_rows),
+            ("destination_areas", self.destination_rows),
+        ):
+            value = getattr(self, name)
+            if value is not None and np.shape(value) != np.shape(rows):
+                raise ValueError(
+                    f"pair {self.pair_index} ({self.episode}): {name} {np.shape(value)} must match "
+                    f"{name.split('_')[0]}_rows {np.shape(rows)}"
+                )
 
 
 def sample_id(
@@ -138,7 +152,8 @@ def make_samples(
     slots = [_Slot(frame, repeat_idx, text) for frame in frames for repeat_idx, text in frame.pair.instructions]
     want_pos, want_neg = sample_quotas(size, config.balance_ratio)
     kinds = _kinds_by_preference(config)
-    draw = _Draw(split, _instruction_partners(frames, config), config.region_sides(), set(), rng)
+    partners = _instruction_partners(frames, config)
+    draw = _Draw(split, partners, config.region_sides(), set(), rng, config.clear_miss == "area-matched")
 
     made: dict[str, list[Sample]] = {"pos": [], "neg": []}
     quota = {"pos": want_pos, "neg": want_neg}
@@ -190,6 +205,8 @@ class _LabelledPair:
                 labels[np.asarray(pair.target_referent, bool) & (labels == NEGATIVE)] = UNUSED
             self.regions[frame, 1] = [(int(r), float(v)) for r, v, lab in zip(rows, ious, labels) if lab == POSITIVE]
             self.regions[frame, 0] = [(int(r), float(v)) for r, v, lab in zip(rows, ious, labels) if lab == 0]
+            if config.clear_miss == "area-matched":
+                self.regions[frame, 0] = _nearest_in_area(self.regions[frame, 0], pair, frame, labels, ious)
         self.max_positives = config.max_positives_per_instruction
         self.positives_made: dict[int, int] = {}  # repeat_idx -> positives made with it
 
@@ -200,6 +217,21 @@ class _LabelledPair:
     @property
     def types(self) -> tuple[str, str]:
         return self.pair.object_type, self.pair.receptacle_type
+
+
+def _nearest_in_area(misses: list, pair: PairCandidates, frame: str, labels: np.ndarray, ious: np.ndarray) -> list:
+    """``misses`` (row, iou) ordered by how far each box's area is from the true region's (the positive of highest
+    IoU), as a ratio either way; ties by row. Unchanged when the frame has no positive (it gives no sample)."""
+    areas = getattr(pair, f"{frame}_areas")
+    if areas is None:
+        raise ValueError(f"pair {pair.pair_index} ({pair.episode}): clear_miss = 'area-matched' needs box areas")
+    areas = np.maximum(np.asarray(areas, np.float64), 1.0)
+    if not misses or not np.any(labels == POSITIVE):
+        return misses
+    truth = areas[np.argmax(np.where(labels == POSITIVE, ious, -1.0))]
+    rows = np.asarray(getattr(pair, f"{frame}_rows"), np.int64)
+    distance = dict(zip(rows.tolist(), np.abs(np.log(areas / truth)).tolist()))
+    return sorted(misses, key=lambda miss: (distance[miss[0]], miss[0]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,13 +247,15 @@ class _Slot:
 class _Draw:
     """What every draw of one split's sampling shares: the split, the image pairs an instruction's (object type,
     receptacle type) may be swapped onto, the one-miss region options (``SampleConfig.region_sides``), the
-    (instruction text, target row, destination row) triples used so far (grows) and the generator."""
+    (instruction text, target row, destination row) triples used so far (grows), the generator, and whether clear
+    misses are taken nearest in area first (``clear_miss = "area-matched"``)."""
 
     split: str
     partners: dict[tuple[str, str], list[_LabelledPair]]
     sides: tuple[tuple[int, int], ...]
     used: set[tuple[str, int, int]]
     rng: np.random.Generator
+    nearest_first: bool = False
 
 
 def _instruction_partners(
@@ -295,12 +329,31 @@ def _pick_regions(
     targets, destinations = frame.regions["target", wanted[0]], frame.regions["destination", wanted[1]]
     if not targets or not destinations:
         return None
+    if draw.nearest_first and 0 in wanted:
+        return _nearest_unused(targets, destinations, wanted, text, draw)
     for _ in range(4):  # random tries first: collisions are rare while the pool is large
         t, d = targets[rng.integers(len(targets))], destinations[rng.integers(len(destinations))]
         if (text, t[0], d[0]) not in used:
             return t, d
     combos = [(t, d) for t in targets for d in destinations if (text, t[0], d[0]) not in used]
     return combos[rng.integers(len(combos))] if combos else None
+
+
+def _nearest_unused(targets: list, destinations: list, wanted: tuple[int, int], text: str, draw: _Draw):
+    """The unused (target, destination) whose clear misses are nearest in area (their lists come nearest first;
+    the farther of the two decides, then their sum); a positive side is drawn at random."""
+
+    def ranked(regions: list, label: int) -> list:
+        if label == 0:
+            return list(enumerate(regions))
+        return [(0, regions[i]) for i in draw.rng.permutation(len(regions))]
+
+    combos = [
+        (max(rank_t, rank_d), rank_t + rank_d, t, d)
+        for (rank_t, t), (rank_d, d) in itertools.product(ranked(targets, wanted[0]), ranked(destinations, wanted[1]))
+    ]
+    combos.sort(key=lambda combo: combo[:2])  # stable: the random order of a positive side stays
+    return next(((t, d) for *_, t, d in combos if (text, t[0], d[0]) not in draw.used), None)
 
 
 def _make_sample(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from helpers import (
 )
 
 from alfredfc.cli import main
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.paths import RECIPES_DIR
 
 BENCH = RECIPES_DIR.parent / "bench"
@@ -287,3 +289,28 @@ def test_bench_cues_measures_the_clear_misses_area_against_the_true_regions(buil
     kinds = {line.split(" of kind ")[1].split(":")[0] for line in lines if line.startswith("test target")}
     assert kinds <= {"none", "region", "instruction", "both"} and "none" in kinds
     assert lines[-1].startswith(f"summary: random clear miss within 2x area: target {frames[0].group(3)}%")
+
+
+@pytest.mark.slow
+def test_bench_binding_finds_the_words_of_the_types_and_nothing_once_they_are_shuffled(built_dataset, tmp_path):
+    """The probe on the test build, then on a copy whose instructions are shuffled among the samples of each split
+    (the words then name nothing): the instruction negatives it gets right must fall."""
+    lines = run_bench("bench_binding.py", str(built_dataset))
+    assert [line.split(":")[0] for line in lines[:-1]] == [
+        f"{split} {kind}" for split in ("train", "val", "test") for kind in ("none", "instruction")
+    ]
+
+    def instruction_accuracy(lines):
+        return float(re.search(r"gets ([\d.]+)% of the test instruction negatives", lines[-1]).group(1))
+
+    shuffled = tmp_path / "shuffled"
+    (shuffled / "samples").mkdir(parents=True)
+    (shuffled / "pairs.jsonl").write_bytes((built_dataset / "pairs.jsonl").read_bytes())
+    rng = np.random.default_rng(0)
+    for split in ("train", "val", "test"):
+        samples = list(read_jsonl(built_dataset / f"samples/{split}.jsonl"))
+        texts = [samples[i]["instruction"] for i in rng.permutation(len(samples))]
+        lines_out = [json.dumps({**s, "instruction": t}) for s, t in zip(samples, texts)]
+        (shuffled / f"samples/{split}.jsonl").write_text("\n".join(lines_out) + "\n")
+    seen, blind = instruction_accuracy(lines), instruction_accuracy(run_bench("bench_binding.py", str(shuffled)))
+    assert seen >= 80.0 and blind <= seen - 30.0, (seen, blind)

@@ -1,11 +1,15 @@
 """Sampling within one split: balance, thresholds, truthful negatives, no repeats, evenness, determinism."""
 
+import json
 from collections import Counter
 
 import numpy as np
 import pytest
-from helpers import make_pool
+from helpers import build_args, make_pool
 
+from alfredfc.cli import main
+from alfredfc.dataset.format import load_region_array
+from alfredfc.dataset.io import read_jsonl
 from alfredfc.recipe import parse_section
 from alfredfc.recipe.build import SampleConfig
 from alfredfc.stages.samples import PairCandidates, make_samples, sample_capacity
@@ -165,3 +169,83 @@ def test_config_from_recipe_and_validation():
         PairCandidates(
             0, "e", "train", 1, "Apple", "Desk", ((0, "x"),), np.arange(3), np.zeros(2), np.arange(1), np.zeros(1)
         )
+
+
+def _with_areas(pairs, seed=0):
+    """``pairs`` with a random box area per region (10 to 10,000 px, log-uniform)."""
+    rng = np.random.default_rng(seed)
+    return [
+        PairCandidates(
+            **{
+                **vars(p),
+                "target_areas": np.exp(rng.uniform(np.log(10), np.log(1e4), len(p.target_rows))),
+                "destination_areas": np.exp(rng.uniform(np.log(10), np.log(1e4), len(p.destination_rows))),
+            }
+        )
+        for p in pairs
+    ]
+
+
+def _miss_ranks(pairs, samples):
+    """Per region/both negative: the rank, by distance in log area from the frame's true region, of its target and
+    destination clear misses among that frame's clear misses (0: the nearest)."""
+    where = {}
+    for p in pairs:
+        for frame in ("target", "destination"):
+            rows, ious, areas = (getattr(p, f"{frame}_{name}") for name in ("rows", "ious", "areas"))
+            truth = areas[np.argmax(np.where(ious >= 0.7, ious, -1))]
+            misses = sorted((abs(np.log(a / truth)), int(r)) for r, a, v in zip(rows, areas, ious) if v <= 0.3)
+            where.update({row: rank for rank, (_, row) in enumerate(misses)})
+    negatives = [s for s in samples if s.negative_kind in ("region", "both")]
+    return [(where[s.target_region], where[s.destination_region]) for s in negatives]
+
+
+def test_area_matched_clear_misses_come_nearest_in_area_first():
+    """Each (instruction, image pair) takes its nearest clear misses first; at random they are far more spread."""
+    pairs = _with_areas(make_pool(40))
+    matched = SampleConfig(clear_miss="area-matched")
+    samples = _make(pairs, 400, config=matched)
+    check_labels(pairs, samples, matched)
+    groups: dict = {}
+    for s, ranks in zip([s for s in samples if s.negative_kind in ("region", "both")], _miss_ranks(pairs, samples)):
+        groups.setdefault((s.instruction, s.episode), []).append(ranks)
+    assert groups and all((0, 0) in ranks for ranks in groups.values())  # the first draw is the nearest pair
+    spread = [max(r) for ranks in groups.values() for r in ranks]
+    assert max(spread) < len(max(groups.values(), key=len))  # the k-th draw of a group is among the k nearest
+    at_random = _miss_ranks(pairs, _make(pairs, 400))
+    assert np.mean([max(r) for r in at_random]) > 2 * np.mean(spread)
+
+
+def test_area_matched_needs_box_areas_and_the_key_is_checked():
+    with pytest.raises(ValueError, match=r"pair 0 \(.*\): clear_miss = 'area-matched' needs box areas"):
+        _make(make_pool(3), 20, config=SampleConfig(clear_miss="area-matched"))
+    with pytest.raises(ValueError, match="samples.clear_miss"):
+        SampleConfig(clear_miss="nearest")
+    pair = make_pool(1)[0]
+    with pytest.raises(ValueError, match="destination_areas"):
+        PairCandidates(**{**vars(pair), "destination_areas": np.ones(len(pair.destination_rows) + 1)})
+    assert _make(_with_areas(make_pool(20)), 100) == _make(make_pool(20), 100)  # areas change nothing at random
+
+
+@pytest.mark.slow
+def test_a_build_with_area_matched_clear_misses_validates(built_dataset, synth_root, tmp_path):
+    """Through the CLI: the recipe key reaches the sampler, the manifest records it, validate passes, and the
+    clear-miss candidates are nearer the true region's area than the default build's."""
+    out = tmp_path / "matched"
+    assert main(build_args(synth_root, out, "--set", 'samples.clear_miss="area-matched"')) == 0
+    assert json.loads((out / "manifest.json").read_text())["recipe"]["samples"]["clear_miss"] == "area-matched"
+    assert main(["validate", str(out)]) == 0
+
+    def mean_miss_distance(root):
+        geometry, iou = load_region_array(root, "geometry"), load_region_array(root, "iou")
+        pairs = {p["episode"]: p for p in read_jsonl(root / "pairs.jsonl")}
+        distances = []
+        for split in ("train", "val", "test"):
+            for s in read_jsonl(root / f"samples/{split}.jsonl"):
+                if s["negative_kind"] in ("region", "both"):
+                    start, stop = pairs[s["episode"]]["target_regions"]
+                    truth = geometry[start + int(np.argmax(iou[start:stop])), 6]
+                    distances.append(abs(np.log(geometry[s["target_region"], 6] / truth)))
+        return np.mean(distances)
+
+    assert mean_miss_distance(out) < mean_miss_distance(built_dataset)
