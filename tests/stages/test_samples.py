@@ -229,12 +229,17 @@ def test_area_matched_needs_box_areas_and_the_key_is_checked():
 
 @pytest.mark.slow
 def test_a_build_with_area_matched_clear_misses_validates(built_dataset, synth_root, tmp_path):
-    """Through the CLI: the recipe key reaches the sampler, the manifest records it, validate passes, and the
-    clear-miss candidates are nearer the true region's area than the default build's."""
+    """Through the CLI: the recipe key reaches the sampler, the manifest records it, validate passes, `split` with
+    the build's seed redraws the same samples, and the clear-miss candidates are nearer the true region's area than
+    the default build's."""
     out = tmp_path / "matched"
     assert main(build_args(synth_root, out, "--set", 'samples.clear_miss="area-matched"')) == 0
-    assert json.loads((out / "manifest.json").read_text())["recipe"]["samples"]["clear_miss"] == "area-matched"
+    recipe = json.loads((out / "manifest.json").read_text())["recipe"]
+    assert recipe["samples"]["clear_miss"] == "area-matched"
     assert main(["validate", str(out)]) == 0
+    built = {split: (out / f"samples/{split}.jsonl").read_bytes() for split in ("train", "val", "test")}
+    assert main(["split", str(out), "--seed", str(recipe["seed"])]) == 0  # the build's seed: the same samples
+    assert {split: (out / f"samples/{split}.jsonl").read_bytes() for split in built} == built
 
     def mean_miss_distance(root):
         geometry, iou = load_region_array(root, "geometry"), load_region_array(root, "iou")
