@@ -86,9 +86,16 @@ def test_one_writer_per_output_folder_and_a_killed_one_holds_no_lock(synth_root,
 
 @pytest.mark.slow
 def test_ctrl_c_stops_a_build_without_a_traceback(synth_root, tmp_path):
+    """The premise, pinned: the build hears Ctrl-C. A suite started as a background job of a non-interactive shell
+    (`bash .ci/run &`) inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler, so the
+    child installs Python's own before it runs the CLI."""
     out = tmp_path / "out"
+    hear_ctrl_c = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from alfredfc.cli import main; sys.exit(main())"
+    )
     build = subprocess.Popen(
-        [sys.executable, "-m", "alfredfc.cli", *build_args(synth_root, out)],
+        [sys.executable, "-c", hear_ctrl_c, *build_args(synth_root, out)],
         env=cli_environment(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
