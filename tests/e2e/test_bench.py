@@ -292,25 +292,29 @@ def test_bench_cues_measures_the_clear_misses_area_against_the_true_regions(buil
 
 
 @pytest.mark.slow
-def test_bench_binding_finds_the_words_of_the_types_and_nothing_once_they_are_shuffled(built_dataset, tmp_path):
-    """The probe on the test build, then on a copy whose instructions are shuffled among the samples of each split
-    (the words then name nothing): the instruction negatives it gets right must fall."""
-    lines = run_bench("bench_binding.py", str(built_dataset))
+def test_bench_binding_finds_the_words_of_the_types_and_nothing_once_they_are_shuffled(tmp_path):
+    """The probe on the planted build (its instructions name the true types, every type in every split), then on a
+    copy whose instructions are shuffled among the samples of each split (the words then name nothing): it must
+    get both the test positives and the test instruction negatives, and lose them once shuffled. (On the shared
+    test build the val and test types are unseen in train, so rejecting everything would pass there.)"""
+    data = write_tiny_dataset(tmp_path / "planted", seed=0)
+    lines = run_bench("bench_binding.py", str(data))
     assert [line.split(":")[0] for line in lines[:-1]] == [
         f"{split} {kind}" for split in ("train", "val", "test") for kind in ("none", "instruction")
     ]
 
-    def instruction_accuracy(lines):
-        return float(re.search(r"gets ([\d.]+)% of the test instruction negatives", lines[-1]).group(1))
+    def test_accuracies(lines):
+        found = re.search(r"gets ([\d.]+)% of the test instruction negatives and ([\d.]+)% of the test", lines[-1])
+        return float(found.group(1)), float(found.group(2))
 
     shuffled = tmp_path / "shuffled"
     (shuffled / "samples").mkdir(parents=True)
-    (shuffled / "pairs.jsonl").write_bytes((built_dataset / "pairs.jsonl").read_bytes())
+    (shuffled / "pairs.jsonl").write_bytes((data / "pairs.jsonl").read_bytes())
     rng = np.random.default_rng(0)
     for split in ("train", "val", "test"):
-        samples = list(read_jsonl(built_dataset / f"samples/{split}.jsonl"))
+        samples = list(read_jsonl(data / f"samples/{split}.jsonl"))
         texts = [samples[i]["instruction"] for i in rng.permutation(len(samples))]
         lines_out = [json.dumps({**s, "instruction": t}) for s, t in zip(samples, texts)]
         (shuffled / f"samples/{split}.jsonl").write_text("\n".join(lines_out) + "\n")
-    seen, blind = instruction_accuracy(lines), instruction_accuracy(run_bench("bench_binding.py", str(shuffled)))
-    assert seen >= 80.0 and blind <= seen - 30.0, (seen, blind)
+    seen, blind = test_accuracies(lines), test_accuracies(run_bench("bench_binding.py", str(shuffled)))
+    assert min(seen) >= 90.0 and sum(blind) / 2 <= 75.0, (seen, blind)

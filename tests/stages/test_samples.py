@@ -210,8 +210,9 @@ def test_area_matched_clear_misses_come_nearest_in_area_first():
     for s, ranks in zip([s for s in samples if s.negative_kind in ("region", "both")], _miss_ranks(pairs, samples)):
         groups.setdefault((s.instruction, s.episode), []).append(ranks)
     assert groups and all((0, 0) in ranks for ranks in groups.values())  # the first draw is the nearest pair
+    # k draws of a group never reach past its k nearest clear misses on either side
+    assert all(max(max(r) for r in ranks) < len(ranks) for ranks in groups.values())
     spread = [max(r) for ranks in groups.values() for r in ranks]
-    assert max(spread) < len(max(groups.values(), key=len))  # the k-th draw of a group is among the k nearest
     at_random = _miss_ranks(pairs, _make(pairs, 400))
     assert np.mean([max(r) for r in at_random]) > 2 * np.mean(spread)
 
